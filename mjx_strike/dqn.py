@@ -1,0 +1,205 @@
+"""Double DQN with a Huber loss and a soft (Polyak) target update.
+
+A batch of transitions is a dict:
+
+    obs        observation pytree at s (see `mjx_strike.networks`), leading axis B
+    action     int32 [B], the strike taken
+    reward     float32 [B]
+    next_obs   observation pytree at s', the true next state
+    terminal   bool [B]: the episode really ended at s' (goal reached, target out
+               of bounds); its value is zero, so the target is the reward alone
+    valid      bool [B], optional: false where the physics produced non-finite
+               numbers; such items get zero weight and leave no trace in the update
+
+Truncation (the strike limit of an episode) is not terminal. A truncated
+transition keeps `terminal` false and bootstraps from its true next
+observation, because the state it reached still has a future; the episode was
+only cut short for bookkeeping. So the learner never reads a `truncated` flag
+(a batch may carry one for logging): only the environment's reset uses it, and
+`next_obs` must be the observation before that reset.
+"""
+
+import dataclasses
+from typing import Any
+
+import flax.struct
+import jax
+import jax.numpy as jnp
+import optax
+
+from mjx_strike.networks import apply_q
+
+
+@dataclasses.dataclass(frozen=True)
+class DQNConfig:
+    discount: float = 0.9
+    # Adam at 1e-3: the Huber loss and the clipping bound every step to about lr
+    # per weight whatever the reward scale (+-100 at the goal / off the table),
+    # and the slow soft target (tau 0.005) already damps the bootstrap, so the
+    # usual, more cautious 1e-4 would only slow learning.
+    learning_rate: float = 1e-3
+    huber_delta: float = 1.0
+    tau: float = 0.005
+    max_grad_norm: float = 10.0
+    batch_size: int = 256
+    epsilon_start: float = 1.0
+    epsilon_end: float = 0.05
+    epsilon_decay_steps: int = 10_000
+
+
+@flax.struct.dataclass
+class TrainState:
+    params: Any  # online network: learns, and acts
+    target_params: Any  # target network: values the bootstrap
+    # BatchNorm running averages of each network (None without BatchNorm). The
+    # target keeps its own, soft-updated like its weights, so that they match
+    # the activations of the target weights they normalise.
+    batch_stats: Any
+    target_batch_stats: Any
+    opt_state: Any
+    step: jax.Array  # int32: gradient steps taken
+
+
+def make_optimizer(config: DQNConfig) -> optax.GradientTransformation:
+    return optax.chain(optax.clip_by_global_norm(config.max_grad_norm), optax.adam(config.learning_rate))
+
+
+def create_train_state(variables: dict, config: DQNConfig) -> TrainState:
+    """A train state whose target network starts as a copy of `variables`
+    (from `mjx_strike.networks.init_network`)."""
+    params = variables["params"]
+    batch_stats = variables.get("batch_stats")
+    return TrainState(
+        params=params,
+        target_params=params,
+        batch_stats=batch_stats,
+        target_batch_stats=batch_stats,
+        opt_state=make_optimizer(config).init(params),
+        step=jnp.zeros((), jnp.int32),
+    )
+
+
+def network_variables(params, batch_stats) -> dict:
+    if batch_stats is None:
+        return {"params": params}
+    return {"params": params, "batch_stats": batch_stats}
+
+
+def online_variables(train_state: TrainState) -> dict:
+    """The variables to act with: `apply_q(network, online_variables(s), obs)`."""
+    return network_variables(train_state.params, train_state.batch_stats)
+
+
+def double_dqn_targets(q_next_online, q_next_target, reward, terminal, discount):
+    """y = r + discount * (1 - terminal) * Q_target(s', argmax_a' Q_online(s', a')).
+
+    The online network picks the next action and the target network values it,
+    which removes the overestimation of taking the max of one noisy estimate.
+    """
+    next_action = jnp.argmax(q_next_online, axis=-1)
+    next_value = jnp.take_along_axis(q_next_target, next_action[:, None], axis=-1)[:, 0]
+    not_terminal = 1.0 - jnp.asarray(terminal, jnp.float32)
+    return jnp.asarray(reward, jnp.float32) + discount * not_terminal * next_value
+
+
+def masked_huber_loss(predictions, targets, valid, delta):
+    """Mean Huber loss over the items where `valid` is true (0 when none are)."""
+    weights = jnp.asarray(valid, jnp.float32)
+    losses = optax.losses.huber_loss(predictions, targets, delta=delta)
+    return jnp.sum(weights * losses) / jnp.maximum(jnp.sum(weights), 1.0)
+
+
+def neutralise_invalid(batch: dict) -> dict:
+    """The batch with the invalid items replaced by finite dummies (zero
+    observations and reward, terminal, action 0), with `valid` always present.
+
+    Masking the loss alone is not enough: a NaN input still turns the masked
+    gradient into 0 * NaN = NaN.
+    """
+    valid = jnp.asarray(batch.get("valid", jnp.ones_like(batch["reward"], bool)), bool)
+
+    def zero_where_invalid(x):
+        keep = valid.reshape(valid.shape + (1,) * (x.ndim - 1))
+        return jnp.where(keep, x, jnp.zeros((), x.dtype))
+
+    return {
+        **batch,
+        "obs": jax.tree_util.tree_map(zero_where_invalid, batch["obs"]),
+        "next_obs": jax.tree_util.tree_map(zero_where_invalid, batch["next_obs"]),
+        "action": jnp.where(valid, batch["action"], 0).astype(jnp.int32),
+        "reward": zero_where_invalid(jnp.asarray(batch["reward"], jnp.float32)),
+        "terminal": jnp.where(valid, jnp.asarray(batch["terminal"], bool), True),
+        "valid": valid,
+    }
+
+
+def compute_targets(train_state: TrainState, batch: dict, network, discount: float):
+    """Double-DQN targets of `batch`; both networks use their running averages."""
+    q_next_online, _ = apply_q(network, online_variables(train_state), batch["next_obs"])
+    q_next_target, _ = apply_q(
+        network, network_variables(train_state.target_params, train_state.target_batch_stats), batch["next_obs"]
+    )
+    targets = double_dqn_targets(q_next_online, q_next_target, batch["reward"], batch["terminal"], discount)
+    return jax.lax.stop_gradient(targets)
+
+
+def dqn_loss(params, batch_stats, batch: dict, targets, network, huber_delta: float):
+    """Huber loss of Q_online(s, a) against `targets`, averaged over valid items.
+
+    Returns (loss, (new_batch_stats, q_taken)). BatchNorm runs in training mode
+    with statistics of the valid items only (of all items when none is valid,
+    which only happens for an all-dummy batch).
+    """
+    valid = jnp.asarray(batch.get("valid", jnp.ones_like(batch["reward"], bool)), bool)
+    stats_mask = valid | ~jnp.any(valid)
+    q, new_batch_stats = apply_q(
+        network, network_variables(params, batch_stats), batch["obs"], train=True, mask=stats_mask
+    )
+    q_taken = jnp.take_along_axis(q, batch["action"][:, None].astype(jnp.int32), axis=-1)[:, 0]
+    loss = masked_huber_loss(q_taken, targets, valid, huber_delta)
+    return loss, (new_batch_stats, q_taken)
+
+
+def dqn_update(train_state: TrainState, batch: dict, network, config: DQNConfig):
+    """One gradient step on `batch`, then the soft target update
+    target <- tau * online + (1 - tau) * target (weights and BatchNorm averages)."""
+    batch = neutralise_invalid(batch)
+    targets = compute_targets(train_state, batch, network, config.discount)
+    (loss, (new_batch_stats, q_taken)), grads = jax.value_and_grad(dqn_loss, has_aux=True)(
+        train_state.params, train_state.batch_stats, batch, targets, network, config.huber_delta
+    )
+    updates, opt_state = make_optimizer(config).update(grads, train_state.opt_state, train_state.params)
+    params = optax.apply_updates(train_state.params, updates)
+    new_state = TrainState(
+        params=params,
+        target_params=optax.incremental_update(params, train_state.target_params, config.tau),
+        batch_stats=new_batch_stats,
+        target_batch_stats=optax.incremental_update(new_batch_stats, train_state.target_batch_stats, config.tau),
+        opt_state=opt_state,
+        step=train_state.step + 1,
+    )
+    weights = batch["valid"].astype(jnp.float32)
+    num_valid = jnp.maximum(jnp.sum(weights), 1.0)
+    metrics = {
+        "loss": loss,
+        "q_mean": jnp.sum(weights * q_taken) / num_valid,
+        "target_mean": jnp.sum(weights * targets) / num_valid,
+        "grad_norm": optax.global_norm(grads),
+        "valid_fraction": jnp.mean(weights),
+    }
+    return new_state, metrics
+
+
+def epsilon_at(step, config: DQNConfig):
+    """Linear decay from epsilon_start to epsilon_end over epsilon_decay_steps, then flat."""
+    fraction = jnp.clip(jnp.asarray(step, jnp.float32) / max(config.epsilon_decay_steps, 1), 0.0, 1.0)
+    return config.epsilon_start + fraction * (config.epsilon_end - config.epsilon_start)
+
+
+def epsilon_greedy(key: jax.Array, q_values: jax.Array, epsilon) -> jax.Array:
+    """int32 actions [B]: uniform over the actions with probability epsilon, else argmax."""
+    explore_key, action_key = jax.random.split(key)
+    greedy = jnp.argmax(q_values, axis=-1).astype(jnp.int32)
+    random_actions = jax.random.randint(action_key, greedy.shape, 0, q_values.shape[-1], dtype=jnp.int32)
+    explore = jax.random.uniform(explore_key, greedy.shape) < epsilon
+    return jnp.where(explore, random_actions, greedy)

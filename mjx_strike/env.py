@@ -1,0 +1,455 @@
+"""The vectorised MJX push-by-strike environment.
+
+Pure functions over pytrees, as in MuJoCo Playground: :meth:`StrikeEnv.reset` maps keys [N, 2] to a
+batched :class:`State`, :meth:`StrikeEnv.step` maps a state and int32 actions [N] to the next state.
+Underneath, :meth:`StrikeEnv.reset_one` and :meth:`StrikeEnv.step_one` act on one environment and
+are jit/vmap-clean. One strike is one step; its physics substeps (stroke, then settle) run in a
+``lax.scan`` of fixed length, so a batch stays in lock-step.
+
+The tip is placed at the pre-strike point before the stroke and lifted home after it without
+simulating those moves: in the arm they pass above every object (see ``strike.transfer_path``).
+Finished environments reset inside the batch; ``State.final_obs`` keeps the true next observation
+of the step that finished them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import mujoco
+from flax import struct
+from mujoco import mjx
+
+from mjx_strike import heightmap, model as model_lib, strike as strike_lib
+from mjx_strike.scene import TABLE_HALF_EXTENT, TARGET_SIZE_RANGES, OBSTACLE_SIZE_RANGES
+
+TASKS = ("lowlevel", "global")
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvConfig:
+    """Settings of the environment. Lengths in metres; rewards per unit given below.
+
+    GDR is the decrease of the target's distance to the goal, scaled by ``distance_reward_scale``
+    (100: rewards in centimetres, so that a 4 cm strike is worth about as much as 4 % of the goal
+    reward). The collision penalty is the summed obstacle displacement over the strike times
+    ``collision_penalty_scale`` (a penalty: subtracted).
+    """
+
+    task: str = "lowlevel"
+    goal_threshold: float = 0.05
+    max_strikes: int = 15
+    distance_reward_scale: float = 100.0
+    goal_reward: float = 100.0
+    out_of_bounds_penalty: float = 100.0
+    collision_penalty_scale: float = 100.0
+    lowlevel_goal_range: float = 0.15
+    # Randomised per environment at reset; the policy never observes them.
+    friction_range: tuple[float, float] = (0.5, 1.1)
+    target_mass_range: tuple[float, float] = (0.1, 0.4)
+    obstacle_mass_range: tuple[float, float] = (0.05, 0.2)
+    # Targets start this far inside the table edge so a first strike cannot push them off.
+    start_margin: float = 0.05
+    render_heightmap: bool = True
+    heightmap_resolution: int = 224
+    strike: strike_lib.StrikeConfig = strike_lib.StrikeConfig()
+
+    def validate(self) -> None:
+        if self.task not in TASKS:
+            raise ValueError(f"EnvConfig.task must be one of {TASKS}, got {self.task!r}")
+        if self.max_strikes < 1:
+            raise ValueError(f"EnvConfig.max_strikes must be >= 1, got {self.max_strikes}")
+        if not self.goal_threshold > 0:
+            raise ValueError(f"EnvConfig.goal_threshold must be > 0, got {self.goal_threshold}")
+        for name in ("friction_range", "target_mass_range", "obstacle_mass_range"):
+            low, high = getattr(self, name)
+            if not 0 < low <= high:
+                raise ValueError(f"EnvConfig.{name} must satisfy 0 < low <= high, got {(low, high)}")
+        self.strike.validate()
+
+
+@struct.dataclass
+class State:
+    """One environment's state (a pytree; batched states carry a leading [N] axis).
+
+    ``obs`` is the observation to act on (after an auto-reset); ``final_obs`` the true observation
+    reached by the last strike, before any reset; ``terminal`` marks goal reached or out of bounds,
+    ``truncated`` the strike limit; ``valid`` is False where physics went non-finite and the
+    environment was reset (learners must drop that transition).
+    """
+
+    data: mjx.Data
+    params: model_lib.ObjectParams
+    goal: jax.Array  # [3]
+    obs: Any
+    final_obs: Any
+    reward: jax.Array
+    done: jax.Array
+    terminal: jax.Array
+    truncated: jax.Array
+    valid: jax.Array
+    metrics: dict
+    info: dict
+
+
+def yaw_of_quaternion(quat):
+    w, x, y, z = quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3]
+    return jnp.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+
+
+def quaternion_of_yaw(yaw):
+    half = yaw / 2
+    zero = jnp.zeros_like(half)
+    return jnp.stack([jnp.cos(half), zero, zero, jnp.sin(half)], -1)
+
+
+def wrap_angle(angle):
+    return (angle + jnp.pi) % (2 * jnp.pi) - jnp.pi
+
+
+class StrikeEnv:
+    """Batched push-by-strike environment on MJX; see the module docstring."""
+
+    def __init__(self, config: EnvConfig = EnvConfig()):
+        config.validate()
+        self.config = config
+        self.with_obstacles = config.task == "global"
+        self.mj_model = model_lib.tip_model(with_obstacles=self.with_obstacles)
+        self.index = model_lib.ModelIndex.of(self.mj_model)
+        self.mjx_model = mjx.put_model(self.mj_model)
+        self.nominal_meshes = model_lib.nominal_cylinder_meshes(self.mjx_model, self.index)
+        self.timestep = float(self.mj_model.opt.timestep)
+        self.stroke_substeps = config.strike.stroke_substeps(self.timestep)
+        self.settle_substeps = config.strike.settle_substeps(self.timestep)
+        self.substeps_per_strike = self.stroke_substeps + self.settle_substeps
+        self.num_obstacles = self.index.num_obstacles
+        self.num_actions = strike_lib.NUM_ACTIONS
+        self._velocity_lead = model_lib.TIP_KV / model_lib.TIP_KP
+
+    # ----------------------------------------------------------------------------- batched API
+    def reset(self, keys) -> State:
+        return jax.vmap(self.reset_one)(keys)
+
+    def step(self, state: State, actions) -> State:
+        return jax.vmap(self.step_one)(state, actions)
+
+    # ------------------------------------------------------------------------------ sampling
+    def sample_params(self, key) -> model_lib.ObjectParams:
+        cfg = self.config
+        keys = jax.random.split(key, 8)
+        length_range = TARGET_SIZE_RANGES["length"]
+        height_range = TARGET_SIZE_RANGES["height"]
+        target_size = jnp.stack(
+            [
+                jax.random.uniform(keys[0], (), minval=length_range[0], maxval=length_range[1]),
+                jax.random.uniform(keys[1], (), minval=length_range[0], maxval=length_range[1]),
+                jax.random.uniform(keys[2], (), minval=height_range[0], maxval=height_range[1]),
+            ]
+        )
+        m = self.num_obstacles
+        shape = jax.random.randint(keys[3], (m,), 0, 3)  # cube, cuboid, cylinder
+        box = OBSTACLE_SIZE_RANGES["cuboid"]
+        cyl = OBSTACLE_SIZE_RANGES["cylinder"]
+        u = jax.random.uniform(keys[4], (m, 3))
+        box_ranges = jnp.asarray(list(box.values()))
+        box_size = box_ranges[:, 0] + u * (box_ranges[:, 1] - box_ranges[:, 0])
+        box_size = jnp.where((shape == 0)[:, None], box_size.at[:, 1].set(box_size[:, 0]), box_size)
+        radius = cyl["radius"][0] + u[:, 0] * (cyl["radius"][1] - cyl["radius"][0])
+        cyl_height = cyl["height"][0] + u[:, 2] * (cyl["height"][1] - cyl["height"][0])
+        cyl_size = jnp.stack([radius, radius, cyl_height], -1)
+        is_cylinder = shape == 2
+        uniform = lambda k, r, n=(): jax.random.uniform(k, n, minval=r[0], maxval=r[1])
+        return model_lib.ObjectParams(
+            target_size=target_size,
+            target_mass=uniform(keys[5], cfg.target_mass_range),
+            obstacle_kind=jnp.where(is_cylinder, model_lib.KIND_CYLINDER, model_lib.KIND_BOX),
+            obstacle_size=jnp.where(is_cylinder[:, None], cyl_size, box_size),
+            obstacle_mass=uniform(keys[6], cfg.obstacle_mass_range, (m,)),
+            obstacle_present=jnp.ones((m,), bool),
+            friction=uniform(keys[7], cfg.friction_range),
+        )
+
+    def _bounding_radii(self, params):
+        target = jnp.linalg.norm(params.target_size[:2]) / 2
+        box = jnp.linalg.norm(params.obstacle_size[:, :2], axis=-1) / 2
+        obstacles = jnp.where(params.obstacle_kind == model_lib.KIND_BOX, box, params.obstacle_size[:, 0])
+        return target, obstacles
+
+    def sample_layout(self, key, params):
+        """Target pose [3], obstacle poses [M, 3] and goal [3], with no two footprints overlapping.
+
+        Uses bounding circles (conservative) and draws a fixed number of candidates, keeping the
+        first valid one, so that sampling has a fixed cost inside jit.
+        """
+        cfg = self.config
+        target_r, obstacle_r = self._bounding_radii(params)
+        tries = 32
+        keys = jax.random.split(key, 6)
+        limit = TABLE_HALF_EXTENT
+        target_lim = limit - cfg.start_margin - target_r
+        target_xy = jax.random.uniform(keys[0], (tries, 2), minval=-target_lim, maxval=target_lim)
+        yaws = jax.random.uniform(keys[1], (tries, 2 + self.num_obstacles), minval=-jnp.pi, maxval=jnp.pi)
+        if cfg.task == "lowlevel":
+            offset = jax.random.uniform(
+                keys[2], (tries, 2), minval=-cfg.lowlevel_goal_range, maxval=cfg.lowlevel_goal_range
+            )
+            goal_lim = limit - target_r
+            goal_xy = target_xy + offset
+            goal_ok = jnp.all(jnp.abs(goal_xy) <= goal_lim, -1)
+            # Goals already reached at the start teach nothing.
+            goal_ok &= jnp.linalg.norm(offset, axis=-1) > cfg.goal_threshold
+            choice = jnp.argmax(goal_ok)
+            goal_xy = jnp.where(goal_ok.any(), goal_xy[choice], jnp.clip(goal_xy[choice], -goal_lim, goal_lim))
+            target = jnp.concatenate([target_xy[choice], yaws[choice, :1]])
+            goal = jnp.concatenate([goal_xy, yaws[choice, 1:2]])
+            return target, jnp.zeros((0, 3)), goal
+
+        m = self.num_obstacles
+        obstacle_lim = limit - obstacle_r
+        obstacle_xy = jax.random.uniform(keys[3], (tries, m, 2), minval=-1.0, maxval=1.0) * obstacle_lim[:, None]
+        goal_lim = limit - target_r
+        goal_xy = jax.random.uniform(keys[4], (tries, 2), minval=-goal_lim, maxval=goal_lim)
+        centres = jnp.concatenate([target_xy[:, None], obstacle_xy], 1)  # [tries, 1 + m, 2]
+        radii = jnp.concatenate([target_r[None], obstacle_r])
+        gap = jnp.linalg.norm(centres[:, :, None] - centres[:, None, :], axis=-1)
+        clear = gap > radii[:, None] + radii[None, :]
+        clear = clear | jnp.eye(1 + m, dtype=bool)
+        goal_gap = jnp.linalg.norm(goal_xy[:, None] - obstacle_xy, axis=-1)
+        ok = jnp.all(clear, (1, 2)) & jnp.all(goal_gap > target_r + obstacle_r, -1)
+        ok &= jnp.linalg.norm(goal_xy - target_xy, axis=-1) > cfg.goal_threshold
+        choice = jnp.argmax(ok)
+        target = jnp.concatenate([target_xy[choice], yaws[choice, :1]])
+        goal = jnp.concatenate([goal_xy[choice], yaws[choice, 1:2]])
+        obstacles = jnp.concatenate([obstacle_xy[choice], yaws[choice, 2:, None]], -1)
+        return target, obstacles, goal
+
+    # ----------------------------------------------------------------------------- physics
+    def model_for(self, params):
+        return model_lib.apply_params_mjx(self.mjx_model, self.index, params, self.nominal_meshes)
+
+    def place(self, params, target_pose, obstacle_poses) -> mjx.Data:
+        """Fresh physics data with the objects resting at the given poses and the tip at home."""
+        idx = self.index
+        qpos = jnp.asarray(self.mj_model.qpos0, jnp.float32)
+        qpos = qpos.at[idx.target_qpos : idx.target_qpos + 7].set(
+            self._free_qpos(target_pose, params.target_size[2])
+        )
+        for i, adr in enumerate(idx.obstacle_qpos):
+            qpos = qpos.at[adr : adr + 7].set(
+                self._free_qpos(obstacle_poses[i], params.obstacle_size[i, 2])
+            )
+        home = jnp.asarray(model_lib.TIP_HOME) - jnp.asarray(self.mj_model.body("tip_body").pos)
+        qpos = qpos.at[jnp.asarray(idx.drive_qpos)].set(home)
+        data = mjx.make_data(self.mj_model).replace(qpos=qpos, ctrl=home)
+        return mjx.forward(self.model_for(params), data)
+
+    @staticmethod
+    def _free_qpos(pose, height):
+        return jnp.concatenate([pose[:2], jnp.reshape(height / 2, (1,)), quaternion_of_yaw(pose[2])])
+
+    def _tip_offset(self):
+        return jnp.asarray(self.mj_model.body("tip_body").pos, jnp.float32)
+
+    def object_poses(self, data):
+        """Target pose [3] and obstacle poses [M, 3] (x, y, yaw) from physics data."""
+        idx = self.index
+
+        def pose(adr):
+            return jnp.concatenate([data.qpos[adr : adr + 2], yaw_of_quaternion(data.qpos[adr + 3 : adr + 7])[None]])
+
+        target = pose(idx.target_qpos)
+        obstacles = jnp.stack([pose(a) for a in idx.obstacle_qpos]) if idx.obstacle_qpos else jnp.zeros((0, 3))
+        return target, obstacles
+
+    def run_strike(self, params, data, action):
+        """Simulate one strike. Returns (data, plan, obstacle path length [M])."""
+        model = self.model_for(params)
+        target, _ = self.object_poses(data)
+        plan = strike_lib.strike_plan(target, params.target_size, action, self.config.strike, self.timestep)
+        offset = self._tip_offset()
+        home = jnp.asarray(model_lib.TIP_HOME) - offset
+        drive_qpos = jnp.asarray(self.index.drive_qpos)
+        drive_qvel = jnp.asarray(self.index.drive_qvel)
+        start = strike_lib.pre_strike_position(plan, self.config.strike, self.timestep) - offset
+        start = jnp.where(plan.reachable, start, home)
+        data = data.replace(
+            qpos=data.qpos.at[drive_qpos].set(start), qvel=data.qvel.at[drive_qvel].set(0.0)
+        )
+        # Position servo plus a velocity lead: ctrl = p + (kv / kp) v tracks a ramp without lag.
+        stroke_ctrl = plan.tip_path - offset + self._velocity_lead * plan.tip_velocity
+        stroke_ctrl = jnp.where(plan.reachable, stroke_ctrl, home)
+
+        def substep(carry, ctrl):
+            data, travelled = carry
+            before = self.object_poses(data)[1][:, :2]
+            data = mjx.step(model, data.replace(ctrl=ctrl))
+            travelled = travelled + jnp.linalg.norm(self.object_poses(data)[1][:, :2] - before, axis=-1)
+            return (data, travelled), None
+
+        travelled = jnp.zeros((self.num_obstacles,))
+        (data, travelled), _ = jax.lax.scan(substep, (data, travelled), stroke_ctrl)
+        data = data.replace(
+            qpos=data.qpos.at[drive_qpos].set(home), qvel=data.qvel.at[drive_qvel].set(0.0)
+        )
+        settle_ctrl = jnp.broadcast_to(home, (self.settle_substeps, 3))
+        (data, travelled), _ = jax.lax.scan(substep, (data, travelled), settle_ctrl)
+        return data, plan, travelled
+
+    # ------------------------------------------------------------------------ observations
+    def observe(self, data, params, goal):
+        target, obstacles = self.object_poses(data)
+        vector = jnp.concatenate([target, goal])
+        if self.config.task == "lowlevel":
+            return vector
+        kinds, poses, sizes = self.scene_geometry(target, obstacles, params)
+        obs = {"vector": vector, "object_kinds": kinds, "object_poses": poses, "object_sizes": sizes}
+        if self.config.render_heightmap:
+            obs["heightmap"] = self.heightmap(kinds, poses, sizes)
+        return obs
+
+    def scene_geometry(self, target, obstacles, params):
+        """What the height map is rendered from: kinds [K], poses [K, 3], sizes [K, 3]."""
+        kinds = jnp.concatenate(
+            [
+                jnp.asarray([heightmap.SHAPE_BOX]),
+                jnp.where(
+                    params.obstacle_kind == model_lib.KIND_BOX, heightmap.SHAPE_BOX, heightmap.SHAPE_CYLINDER
+                ),
+            ]
+        ).astype(jnp.int32)
+        poses = jnp.concatenate([target[None], obstacles])
+        sizes = jnp.concatenate([params.target_size[None], params.obstacle_size])
+        return kinds, poses, sizes
+
+    def heightmap(self, kinds, poses, sizes):
+        valid = jnp.ones(kinds.shape, bool)
+        hmap = heightmap.render_heightmap(
+            kinds, poses, sizes, valid, resolution=self.config.heightmap_resolution, half_extent=TABLE_HALF_EXTENT
+        )
+        return hmap[..., None]
+
+    # ----------------------------------------------------------------------- reset and step
+    def reset_one(self, key) -> State:
+        key, params_key, layout_key = jax.random.split(key, 3)
+        params = self.sample_params(params_key)
+        target, obstacles, goal = self.sample_layout(layout_key, params)
+        data = self.place(params, target, obstacles)
+        obs = self.observe(data, params, goal)
+        zero = jnp.zeros(())
+        false = jnp.zeros((), bool)
+        return State(
+            data=data,
+            params=params,
+            goal=goal,
+            obs=obs,
+            final_obs=obs,
+            reward=zero,
+            done=false,
+            terminal=false,
+            truncated=false,
+            valid=jnp.ones((), bool),
+            metrics={
+                "success": false,
+                "out_of_bounds": false,
+                "unreachable": false,
+                "nonfinite": false,
+                "goal_distance": jnp.linalg.norm(target[:2] - goal[:2]),
+                "obstacle_displacement": zero,
+            },
+            info={
+                "key": key,
+                "strikes": jnp.zeros((), jnp.int32),
+                "episode_return": zero,
+                "episode_strikes": jnp.zeros((), jnp.int32),
+                "episode_success": false,
+                "nonfinite_count": jnp.zeros((), jnp.int32),
+                "start_obstacles": obstacles,
+            },
+        )
+
+    def step_one(self, state: State, action) -> State:
+        cfg = self.config
+        action = jnp.asarray(action, jnp.int32)
+        before_target, before_obstacles = self.object_poses(state.data)
+        data, plan, travelled = self.run_strike(state.params, state.data, action)
+        target, obstacles = self.object_poses(data)
+
+        finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
+        distance_before = jnp.linalg.norm(before_target[:2] - state.goal[:2])
+        distance = jnp.linalg.norm(target[:2] - state.goal[:2])
+        success = distance < cfg.goal_threshold
+        target_z = data.qpos[self.index.target_qpos + 2]
+        fell = target_z < 0.0  # its centre below the table top: it left the table
+        out_of_bounds = jnp.any(jnp.abs(target[:2]) > TABLE_HALF_EXTENT) | fell
+        success = success & ~out_of_bounds
+        displacement = jnp.sum(travelled)
+
+        reward = cfg.distance_reward_scale * (distance_before - distance)
+        reward += jnp.where(success, cfg.goal_reward, 0.0)
+        reward -= jnp.where(out_of_bounds, cfg.out_of_bounds_penalty, 0.0)
+        if cfg.task == "global":
+            reward -= cfg.collision_penalty_scale * displacement
+
+        strikes = state.info["strikes"] + 1
+        terminal = success | out_of_bounds
+        truncated = (strikes >= cfg.max_strikes) & ~terminal
+        reward = jnp.where(finite, reward, 0.0)
+        terminal = terminal & finite
+        truncated = truncated & finite
+        done = terminal | truncated | ~finite
+        final_obs = self.observe(data, state.params, state.goal)
+        final_obs = jax.tree.map(lambda x: jnp.where(finite, x, jnp.zeros_like(x)), final_obs)
+        episode_return = state.info["episode_return"] + reward
+
+        stepped = state.replace(
+            data=data,
+            obs=final_obs,
+            final_obs=final_obs,
+            reward=reward,
+            done=done,
+            terminal=terminal,
+            truncated=truncated,
+            valid=finite,
+            metrics={
+                "success": success & finite,
+                "out_of_bounds": out_of_bounds & finite,
+                "unreachable": ~plan.reachable,
+                "nonfinite": ~finite,
+                "goal_distance": jnp.where(finite, distance, 0.0),
+                "obstacle_displacement": jnp.where(finite, displacement, 0.0),
+            },
+            info={
+                **state.info,
+                "strikes": strikes,
+                "episode_return": episode_return,
+                "episode_strikes": jnp.where(done, strikes, state.info["episode_strikes"]),
+                "episode_success": jnp.where(done, success & finite, state.info["episode_success"]),
+                "nonfinite_count": state.info["nonfinite_count"] + (~finite).astype(jnp.int32),
+            },
+        )
+        return self._auto_reset(stepped)
+
+    def _auto_reset(self, state: State) -> State:
+        """Replace finished environments by fresh ones, keeping the step's outputs."""
+        key, reset_key = jax.random.split(state.info["key"])
+        fresh = self.reset_one(reset_key)
+
+        def pick(new, old):
+            return jnp.where(state.done, new, old)
+
+        return state.replace(
+            data=jax.tree.map(pick, fresh.data, state.data),
+            params=jax.tree.map(pick, fresh.params, state.params),
+            goal=pick(fresh.goal, state.goal),
+            obs=jax.tree.map(pick, fresh.obs, state.obs),
+            info={
+                **state.info,
+                "key": key,
+                "strikes": pick(fresh.info["strikes"], state.info["strikes"]),
+                "episode_return": pick(fresh.info["episode_return"], state.info["episode_return"]),
+                "start_obstacles": pick(fresh.info["start_obstacles"], state.info["start_obstacles"]),
+            },
+        )

@@ -1,0 +1,312 @@
+"""The two MuJoCo models built from ``models/ur5_table.xml``, and per-environment object parameters.
+
+* :func:`full_model` is the file as written: the UR5 arm on position servos, simulated in plain
+  MuJoCo for evaluation.
+* :func:`tip_model` is the reduced model the MJX environment simulates: the arm is removed and the
+  striking sphere rides on three slide joints with stiff position servos. The arm's links never
+  collide, so for the objects the two models differ only in how well the tip follows its path;
+  compiling a six-hinge arm in MJX costs minutes on a CPU (see the parity test).
+
+Both models can drop the obstacles (the low-level task has none). Object sizes, masses and friction
+are not fixed in the file: :class:`ObjectParams` carries them per environment, and
+:func:`apply_params_mjx` writes them into an ``mjx.Model`` inside jit/vmap, or
+:func:`apply_params_mujoco` into a plain ``MjModel``. Every obstacle body holds a box geom and a
+16-sided prism (the cylinder, legal in MJX where box-cylinder pairs are not); the geom a scene does
+not use is parked ``PARK_HEIGHT`` above its body, far from anything it could touch.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from flax import struct
+
+MODEL_PATH = Path(__file__).resolve().parent.parent / "models" / "ur5_table.xml"
+
+NUM_OBSTACLE_SLOTS = 2
+OBSTACLE_BODIES = tuple(f"obstacle{i}" for i in range(NUM_OBSTACLE_SLOTS))
+KIND_BOX, KIND_CYLINDER = 0, 1
+PARK_HEIGHT = 2.0
+# The prism in the file has radius 0.025 m and height 0.04 m; other sizes scale its vertices.
+NOMINAL_CYLINDER = (0.025, 0.04)
+ARM_JOINTS = (
+    "shoulder_pan_joint",
+    "shoulder_lift_joint",
+    "elbow_joint",
+    "wrist_1_joint",
+    "wrist_2_joint",
+    "wrist_3_joint",
+)
+TIP_JOINTS = ("tip_x", "tip_y", "tip_z")
+TIP_MASS = 0.5
+TIP_KP = 5000.0
+TIP_KV = 2.0 * np.sqrt(TIP_KP * TIP_MASS)  # critically damped
+# Where the tip waits between strikes in the reduced model: high above the table's centre.
+TIP_HOME = (0.0, 0.0, 0.3)
+
+
+def load_spec(path: str | Path = MODEL_PATH) -> mujoco.MjSpec:
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"model file not found: {path}")
+    return mujoco.MjSpec.from_file(str(path))
+
+
+def _drop_obstacles(spec: mujoco.MjSpec) -> None:
+    for name in OBSTACLE_BODIES:
+        spec.delete(spec.body(name))
+    for name in OBSTACLE_BODIES:
+        spec.delete(spec.mesh(f"{name}_cylinder_mesh"))
+
+
+def full_model(
+    with_obstacles: bool = True, params: "ObjectParams | None" = None, path=MODEL_PATH
+) -> mujoco.MjModel:
+    """The UR5 arm, gripper, table and objects, for plain MuJoCo."""
+    spec = load_spec(path)
+    if not with_obstacles:
+        _drop_obstacles(spec)
+    if params is not None:
+        write_params_spec(spec, params)
+    return spec.compile()
+
+
+def tip_model(
+    with_obstacles: bool = True, params: "ObjectParams | None" = None, path=MODEL_PATH
+) -> mujoco.MjModel:
+    """The reduced model for MJX: the striking sphere on slide joints instead of the arm."""
+    spec = load_spec(path)
+    flange_tip = spec.geom("tip_geom")
+    tip_props = dict(
+        size=np.array(flange_tip.size),
+        friction=np.array(flange_tip.friction),
+        rgba=np.array(flange_tip.rgba),
+    )
+    for actuator in list(spec.actuators):
+        spec.delete(actuator)
+    spec.delete(spec.body("ur5_base"))
+    if not with_obstacles:
+        _drop_obstacles(spec)
+
+    tip = spec.worldbody.add_body(name="tip_body", pos=TIP_HOME, gravcomp=1.0)
+    tip.add_geom(
+        name="tip_geom",
+        type=mujoco.mjtGeom.mjGEOM_SPHERE,
+        contype=1,
+        conaffinity=0,
+        condim=3,
+        mass=TIP_MASS,
+        **tip_props,
+    )
+    tip.add_site(name="tip", size=[0.004, 0.004, 0.004])
+    for name, axis in zip(TIP_JOINTS, np.eye(3)):
+        tip.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_SLIDE, axis=axis, range=[-1, 1])
+        actuator = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        actuator.set_to_position(kp=TIP_KP, kv=TIP_KV)
+    if params is not None:
+        write_params_spec(spec, params)
+    return spec.compile()
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelIndex:
+    """Addresses in one model of the things the environment reads and writes."""
+
+    target_qpos: int
+    target_qvel: int
+    target_geom: int
+    target_body: int
+    obstacle_qpos: tuple[int, ...]
+    obstacle_qvel: tuple[int, ...]
+    obstacle_bodies: tuple[int, ...]
+    obstacle_box_geoms: tuple[int, ...]
+    obstacle_cylinder_geoms: tuple[int, ...]
+    obstacle_meshes: tuple[int, ...]
+    object_geoms: tuple[int, ...]
+    tip_site: int
+    tip_geom: int
+    drive_qpos: tuple[int, ...]
+    drive_qvel: tuple[int, ...]
+    table_geom: int
+
+    @property
+    def num_obstacles(self) -> int:
+        return len(self.obstacle_bodies)
+
+    @staticmethod
+    def of(model: mujoco.MjModel) -> "ModelIndex":
+        def joint(name):
+            return model.joint(name)
+
+        slots = [n for n in OBSTACLE_BODIES if _has_body(model, n)]
+        drive = TIP_JOINTS if _has_joint(model, TIP_JOINTS[0]) else ARM_JOINTS
+        box_geoms = tuple(model.geom(f"{n}_box").id for n in slots)
+        cyl_geoms = tuple(model.geom(f"{n}_cylinder").id for n in slots)
+        return ModelIndex(
+            target_qpos=int(joint("target_joint").qposadr[0]),
+            target_qvel=int(joint("target_joint").dofadr[0]),
+            target_geom=model.geom("target_geom").id,
+            target_body=model.body("target").id,
+            obstacle_qpos=tuple(int(joint(f"{n}_joint").qposadr[0]) for n in slots),
+            obstacle_qvel=tuple(int(joint(f"{n}_joint").dofadr[0]) for n in slots),
+            obstacle_bodies=tuple(model.body(n).id for n in slots),
+            obstacle_box_geoms=box_geoms,
+            obstacle_cylinder_geoms=cyl_geoms,
+            obstacle_meshes=tuple(int(model.geom_dataid[g]) for g in cyl_geoms),
+            object_geoms=(model.geom("target_geom").id,) + box_geoms + cyl_geoms,
+            tip_site=model.site("tip").id,
+            tip_geom=model.geom("tip_geom").id,
+            drive_qpos=tuple(int(joint(n).qposadr[0]) for n in drive),
+            drive_qvel=tuple(int(joint(n).dofadr[0]) for n in drive),
+            table_geom=model.geom("table").id,
+        )
+
+
+def _has_body(model, name) -> bool:
+    return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name) >= 0
+
+
+def _has_joint(model, name) -> bool:
+    return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name) >= 0
+
+
+@struct.dataclass
+class ObjectParams:
+    """Physical parameters of one environment's objects (a pytree; batch with a leading axis).
+
+    Sizes are full extents: target [length, breadth, height]; obstacles [length, breadth, height]
+    for boxes and [radius, radius, height] for cylinders. ``obstacle_present`` False removes an
+    obstacle from the table (it is parked with its geoms). Friction is the sliding friction used
+    between every pair of objects and between objects and the table.
+    """
+
+    target_size: jax.Array  # [3]
+    target_mass: jax.Array  # []
+    obstacle_kind: jax.Array  # [M] int32: KIND_BOX or KIND_CYLINDER
+    obstacle_size: jax.Array  # [M, 3]
+    obstacle_mass: jax.Array  # [M]
+    obstacle_present: jax.Array  # [M] bool
+    friction: jax.Array  # []
+
+
+def box_inertia(mass, size):
+    """Diagonal inertia [..., 3] of a solid box of full extents ``size`` [..., 3]."""
+    sq = jnp.square(size)
+    return mass[..., None] / 12.0 * jnp.stack(
+        [sq[..., 1] + sq[..., 2], sq[..., 0] + sq[..., 2], sq[..., 0] + sq[..., 1]], -1
+    )
+
+
+def cylinder_inertia(mass, radius, height):
+    """Diagonal inertia [..., 3] of a solid cylinder about its centre."""
+    side = mass / 12.0 * (3 * radius**2 + height**2)
+    return jnp.stack([side, side, 0.5 * mass * radius**2], -1)
+
+
+def _object_geometry(params: ObjectParams, xp):
+    """Per-geom sizes, positions and per-body inertia derived from the parameters."""
+    half_target = params.target_size / 2
+    is_box = params.obstacle_kind == KIND_BOX
+    half_box = params.obstacle_size / 2
+    radius, height = params.obstacle_size[..., 0], params.obstacle_size[..., 2]
+    park = xp.asarray([0.0, 0.0, PARK_HEIGHT])
+    zero = xp.zeros(3)
+    box_pos = xp.where((is_box & params.obstacle_present)[..., None], zero, park)
+    cyl_pos = xp.where(((~is_box) & params.obstacle_present)[..., None], zero, park)
+    obstacle_inertia = xp.where(
+        is_box[..., None],
+        box_inertia(params.obstacle_mass, params.obstacle_size),
+        cylinder_inertia(params.obstacle_mass, radius, height),
+    )
+    cylinder_scale = xp.stack(
+        [radius / NOMINAL_CYLINDER[0], radius / NOMINAL_CYLINDER[0], height / NOMINAL_CYLINDER[1]],
+        -1,
+    )
+    return dict(
+        half_target=half_target,
+        half_box=half_box,
+        box_pos=box_pos,
+        cyl_pos=cyl_pos,
+        target_inertia=box_inertia(params.target_mass, params.target_size),
+        obstacle_inertia=obstacle_inertia,
+        cylinder_scale=cylinder_scale,
+        box_rbound=xp.linalg.norm(half_box, axis=-1),
+        cyl_rbound=xp.hypot(radius, height / 2),
+    )
+
+
+def apply_params_mjx(mx, index: ModelIndex, params: ObjectParams, nominal_meshes=None):
+    """An ``mjx.Model`` with one environment's object parameters written in (jit/vmap-clean).
+
+    ``nominal_meshes`` are the cylinder prisms' convex hulls of the unmodified model (from
+    :func:`nominal_cylinder_meshes`), rescaled here to each obstacle's radius and height; a
+    prism scaled equally in x and y keeps its face normals, so only the vertices change.
+    """
+    g = _object_geometry(params, jnp)
+    geom_size = mx.geom_size.at[index.target_geom].set(g["half_target"])
+    geom_pos = mx.geom_pos
+    geom_rbound = mx.geom_rbound.at[index.target_geom].set(jnp.linalg.norm(g["half_target"]))
+    body_mass = mx.body_mass.at[index.target_body].set(params.target_mass)
+    body_inertia = mx.body_inertia.at[index.target_body].set(g["target_inertia"])
+    for i, (body, box, cyl) in enumerate(
+        zip(index.obstacle_bodies, index.obstacle_box_geoms, index.obstacle_cylinder_geoms)
+    ):
+        geom_size = geom_size.at[box].set(g["half_box"][i])
+        geom_pos = geom_pos.at[box].set(g["box_pos"][i]).at[cyl].set(g["cyl_pos"][i])
+        geom_rbound = geom_rbound.at[box].set(g["box_rbound"][i]).at[cyl].set(g["cyl_rbound"][i])
+        body_mass = body_mass.at[body].set(params.obstacle_mass[i])
+        body_inertia = body_inertia.at[body].set(g["obstacle_inertia"][i])
+    objects = jnp.asarray(index.object_geoms)
+    geom_friction = mx.geom_friction.at[objects, 0].set(params.friction)
+    geom_friction = geom_friction.at[index.table_geom, 0].set(params.friction)
+    replace = {
+        "geom_size": geom_size,
+        "geom_pos": geom_pos,
+        "geom_rbound": geom_rbound,
+        "body_mass": body_mass,
+        "body_inertia": body_inertia,
+        "geom_friction": geom_friction,
+    }
+    if nominal_meshes is not None and index.num_obstacles:
+        meshes = list(mx._impl.mesh_convex)
+        for i, mesh_id in enumerate(index.obstacle_meshes):
+            nominal = nominal_meshes[i]
+            meshes[mesh_id] = nominal.replace(vert=nominal.vert * g["cylinder_scale"][i])
+        replace["_impl.mesh_convex"] = tuple(meshes)
+    return mx.tree_replace(replace)
+
+
+def nominal_cylinder_meshes(mx, index: ModelIndex):
+    """The obstacle prisms' convex hulls as compiled, one per obstacle slot."""
+    return tuple(mx._impl.mesh_convex[m] for m in index.obstacle_meshes)
+
+
+def write_params_spec(spec: mujoco.MjSpec, params: ObjectParams) -> None:
+    """Write one environment's object parameters into a spec before it is compiled.
+
+    Plain MuJoCo then derives everything else (bounding volumes, the prism's hull) itself; the
+    values are the ones :func:`apply_params_mjx` writes into MJX.
+    """
+    params = jax.tree.map(np.asarray, params)
+    g = _object_geometry(params, np)
+    target = spec.body("target")
+    spec.geom("target_geom").size = g["half_target"]
+    target.mass, target.inertia = float(params.target_mass), g["target_inertia"]
+    for i, name in enumerate(OBSTACLE_BODIES):
+        if spec.body(name) is None:
+            continue
+        body = spec.body(name)
+        body.mass, body.inertia = float(params.obstacle_mass[i]), g["obstacle_inertia"][i]
+        spec.geom(f"{name}_box").size = g["half_box"][i]
+        spec.geom(f"{name}_box").pos = g["box_pos"][i]
+        spec.geom(f"{name}_cylinder").pos = g["cyl_pos"][i]
+        mesh = spec.mesh(f"{name}_cylinder_mesh")
+        mesh.scale = np.array(mesh.scale) * g["cylinder_scale"][i]
+    for geom in spec.geoms:
+        if geom.classname.name == "object" or geom.name == "table":
+            geom.friction = [float(params.friction), geom.friction[1], geom.friction[2]]

@@ -1,0 +1,73 @@
+"""``rollout``: run a policy for a fixed number of strikes over a batch, inside the caller's jit."""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import jax
+from flax import struct
+
+from mjx_strike.env import State, StrikeEnv
+
+
+@struct.dataclass
+class Transition:
+    """Transitions with leading axes [T, N].
+
+    ``next_obs`` is the true observation the strike reached (before any auto-reset);
+    ``terminal`` (goal or out of bounds) stops bootstrapping, ``truncated`` (strike limit) does
+    not; ``valid`` is False for strikes whose physics went non-finite.
+    """
+
+    obs: Any
+    action: jax.Array
+    reward: jax.Array
+    done: jax.Array
+    next_obs: Any
+    terminal: jax.Array
+    truncated: jax.Array
+    valid: jax.Array
+    metrics: dict
+
+
+PolicyFn = Callable[[Any, Any, jax.Array], jax.Array]
+
+
+def rollout(
+    env: StrikeEnv, policy_fn: PolicyFn, params: Any, state: State, key: jax.Array, num_steps: int
+) -> tuple[State, Transition]:
+    """Run ``policy_fn(params, obs, key) -> actions [N]`` for ``num_steps`` strikes.
+
+    Pure and traceable: call it inside ``jax.jit`` (``env`` and ``policy_fn`` static, e.g. closed
+    over). Returns the final state and a :class:`Transition` with leading axes [num_steps, N].
+    """
+
+    def one_strike(state, step_key):
+        actions = policy_fn(params, state.obs, step_key)
+        next_state = env.step(state, actions)
+        transition = Transition(
+            obs=state.obs,
+            action=actions,
+            reward=next_state.reward,
+            done=next_state.done,
+            next_obs=next_state.final_obs,
+            terminal=next_state.terminal,
+            truncated=next_state.truncated,
+            valid=next_state.valid,
+            metrics=next_state.metrics,
+        )
+        return next_state, transition
+
+    keys = jax.random.split(key, num_steps)
+    return jax.lax.scan(one_strike, state, keys)
+
+
+def random_policy(num_actions: int) -> PolicyFn:
+    """A uniform random policy over the strikes, with the ``policy_fn`` signature."""
+
+    def policy(params, obs, key):
+        del params
+        batch = jax.tree.leaves(obs)[0].shape[0]
+        return jax.random.randint(key, (batch,), 0, num_actions)
+
+    return policy

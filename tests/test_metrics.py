@@ -1,0 +1,145 @@
+"""Metrics: APD, AAD and yaw wrapping on constructed poses, intervals on known values."""
+
+import math
+
+import numpy as np
+import pytest
+
+from mjx_strike.metrics import (
+    PAPER_TABLE_I,
+    REQUIRED_KEYS,
+    angular_disturbance,
+    mean_interval,
+    positional_disturbance,
+    student_t_critical,
+    summarize,
+    wilson_interval,
+    wrap_angle,
+    yaw_change,
+)
+
+
+def test_wrap_angle_lands_in_half_open_interval():
+    assert wrap_angle(math.pi) == pytest.approx(math.pi)
+    assert wrap_angle(-math.pi) == pytest.approx(math.pi)
+    assert wrap_angle(3 * math.pi / 2) == pytest.approx(-math.pi / 2)
+    assert wrap_angle(-1e-20) == pytest.approx(0.0)
+    wrapped = wrap_angle(np.array([0.0, 7.0, -7.0, 5 * math.pi]))
+    np.testing.assert_allclose(wrapped, [0.0, 7.0 - 2 * math.pi, -7.0 + 2 * math.pi, math.pi])
+    assert np.all((wrapped > -math.pi) & (wrapped <= math.pi))
+
+
+def test_yaw_change_wraps_around():
+    assert yaw_change(3.1, -3.1) == pytest.approx(2 * math.pi - 6.2)
+    assert yaw_change(3.1, -3.1) == pytest.approx(0.0832, abs=1e-4)
+    assert yaw_change(0.0, math.pi) == pytest.approx(math.pi)
+    assert yaw_change(0.5, 0.2) == pytest.approx(0.3)
+    np.testing.assert_allclose(yaw_change([0.0, 1.0], [2 * math.pi, -1.0]), [0.0, 2.0], atol=1e-12)
+
+
+def test_positional_disturbance_sums_planar_displacements():
+    initial = np.array([[0.0, 0.0], [0.1, -0.05], [-0.1, 0.1]])
+    final = initial + np.array([[0.03, 0.04], [0.0, 0.0], [-0.006, 0.008]])
+    assert positional_disturbance(initial, final) == pytest.approx(0.05 + 0.0 + 0.01)
+    assert positional_disturbance(initial, initial) == 0.0
+    assert positional_disturbance(np.zeros((0, 2)), np.zeros((0, 2))) == 0.0
+    with pytest.raises(ValueError, match=r"\[M, 2\]"):
+        positional_disturbance(initial, final[:2])
+
+
+def test_angular_disturbance_wraps_and_masks():
+    initial = np.array([3.1, 0.0, 1.0])
+    final = np.array([-3.1, 0.25, 2.5])
+    assert angular_disturbance(initial, final) == pytest.approx((2 * math.pi - 6.2) + 0.25 + 1.5)
+    # The third obstacle is a cylinder: its yaw does not count.
+    assert angular_disturbance(initial, final, yaw_counts=[True, True, False]) == pytest.approx(
+        (2 * math.pi - 6.2) + 0.25)
+    with pytest.raises(ValueError, match="yaw_counts"):
+        angular_disturbance(initial, final, yaw_counts=[True, False])
+
+
+def test_wilson_interval_on_known_values():
+    low, high = wilson_interval(5, 10)
+    assert low == pytest.approx(0.236593, abs=1e-6)
+    assert high == pytest.approx(0.763407, abs=1e-6)
+    # All successes: the upper end is 1 and the lower end n / (n + z^2).
+    z2 = 1.959963984540054**2
+    assert wilson_interval(12, 12) == pytest.approx((12 / (12 + z2), 1.0))
+    assert wilson_interval(0, 12) == pytest.approx((0.0, z2 / (12 + z2)))
+    with pytest.raises(ValueError):
+        wilson_interval(3, 2)
+
+
+def test_student_t_critical_values():
+    assert student_t_critical(1) == pytest.approx(12.706205, abs=1e-6)
+    assert student_t_critical(2) == pytest.approx(4.302653, abs=1e-6)
+    assert student_t_critical(11) == pytest.approx(2.200985, abs=1e-6)
+    assert student_t_critical(30, confidence=0.99) == pytest.approx(2.749996, abs=1e-6)
+    assert student_t_critical(200) == pytest.approx(1.971896, abs=1e-6)
+
+
+def test_mean_interval():
+    mean, low, high = mean_interval([1.0, 2.0, 3.0, 4.0])
+    half = 3.182446 * math.sqrt(5.0 / 3.0) / 2.0
+    assert mean == pytest.approx(2.5)
+    assert (low, high) == pytest.approx((2.5 - half, 2.5 + half), abs=1e-5)
+    single = mean_interval([0.7])
+    assert single[0] == 0.7 and math.isnan(single[1]) and math.isnan(single[2])
+
+
+def scene(success, apd, aad, strikes, max_move, **extra):
+    return {"success": success, "apd": apd, "aad": aad, "final_position_error": 0.02 * strikes,
+            "final_yaw_error": 0.1, "strikes": strikes, "max_obstacle_displacement": max_move,
+            **extra}
+
+
+def test_summarize_on_a_hand_made_list():
+    records = [
+        scene(True, 0.0, 0.0, 4, 0.0, name="s01", planning_time_s=0.002),
+        scene(True, 0.004, 0.2, 6, 0.003, name="s02", planning_time_s=0.004),
+        scene(False, 0.05, 0.9, 10, 0.04, name="s03", planning_time_s=0.006),
+        scene(True, 0.006, 0.1, 8, 0.012, name="s04", planning_time_s=0.004),
+    ]
+    summary = summarize(records)
+    assert summary["num_scenes"] == 4
+    assert summary["success_rate"] == 0.75
+    assert summary["success_rate_ci"] == pytest.approx(wilson_interval(3, 4))
+    assert summary["avg_apd"] == pytest.approx(0.015)
+    assert summary["avg_aad"] == pytest.approx(0.3)
+    assert summary["mean_strikes"] == pytest.approx(7.0)
+    assert summary["mean_final_position_error"] == pytest.approx(0.14)
+    assert summary["mean_final_yaw_error"] == pytest.approx(0.1)
+    # Strikes 4, 6, 10, 8: sample sd sqrt(20 / 3), t(3) = 3.182446.
+    half = 3.182446 * math.sqrt(20.0 / 3.0) / 2.0
+    assert summary["mean_strikes_ci"] == pytest.approx((7.0 - half, 7.0 + half), abs=1e-5)
+    assert summary["disturbed_fraction"] == 0.5
+    assert summary["disturbed_fraction_ci"] == pytest.approx(wilson_interval(2, 4))
+    assert summary["mean_planning_time_s"] == pytest.approx(0.004)
+    assert "mean_name" not in summary
+    for name in ("avg_apd", "avg_aad", "mean_final_yaw_error"):
+        low, high = summary[f"{name}_ci"]
+        assert low <= summary[name] <= high
+    assert summarize(records, disturbance_threshold=0.001)["disturbed_fraction"] == 0.75
+
+
+def test_summarize_refuses_incomplete_or_bad_records():
+    with pytest.raises(ValueError, match="at least one"):
+        summarize([])
+    incomplete = scene(True, 0.0, 0.0, 3, 0.0, name="s07")
+    del incomplete["aad"]
+    with pytest.raises(ValueError, match=r"scene 1 \('s07'\) is missing aad"):
+        summarize([scene(True, 0.0, 0.0, 3, 0.0), incomplete])
+    with pytest.raises(ValueError, match="success must be a bool"):
+        summarize([scene(1, 0.0, 0.0, 3, 0.0)])
+    with pytest.raises(ValueError, match="apd must be a finite"):
+        summarize([scene(True, math.nan, 0.0, 3, 0.0)])
+    with pytest.raises(ValueError, match="strikes must be a whole number"):
+        summarize([scene(True, 0.0, 0.0, 2.5, 0.0)])
+    assert set(REQUIRED_KEYS) == set(scene(True, 0.0, 0.0, 1, 0.0))
+
+
+def test_paper_table_i():
+    assert PAPER_TABLE_I["global_rl"] == {"success_rate": 0.625, "avg_apd": 53.07e-3,
+                                          "avg_aad": 0.53}
+    assert PAPER_TABLE_I["astar_lowlevel"] == {"success_rate": 1.0, "avg_apd": 6.06e-3,
+                                               "avg_aad": 0.49}
