@@ -33,13 +33,16 @@ from mjx_strike.networks import apply_q
 @dataclasses.dataclass(frozen=True)
 class DQNConfig:
     discount: float = 0.9
-    # Adam at 1e-3: the Huber loss and the clipping bound every step to about lr
-    # per weight whatever the reward scale (+-100 at the goal / off the table),
-    # and the slow soft target (tau 0.005) already damps the bootstrap, so the
-    # usual, more cautious 1e-4 would only slow learning.
+    # Adam at 1e-3: Adam moves each weight by about lr per step whatever the
+    # gradient scale, so the +-100 rewards do not call for a smaller rate, and
+    # the slow soft target (tau 0.005) already damps the bootstrap. On the
+    # contextual-bandit test, 3e-4 and 1e-4 reached 0.86 and 0.68 greedy accuracy
+    # in 3000 updates where 1e-3 reached 0.93.
     learning_rate: float = 1e-3
     huber_delta: float = 1.0
     tau: float = 0.005
+    # The Huber loss already bounds the error term; the global-norm clip guards
+    # against rare batches with extreme activations.
     max_grad_norm: float = 10.0
     batch_size: int = 256
     epsilon_start: float = 1.0
@@ -94,7 +97,7 @@ def double_dqn_targets(q_next_online, q_next_target, reward, terminal, discount)
     """y = r + discount * (1 - terminal) * Q_target(s', argmax_a' Q_online(s', a')).
 
     The online network picks the next action and the target network values it,
-    which removes the overestimation of taking the max of one noisy estimate.
+    which reduces the overestimation that comes from maximising over one noisy estimate.
     """
     next_action = jnp.argmax(q_next_online, axis=-1)
     next_value = jnp.take_along_axis(q_next_target, next_action[:, None], axis=-1)[:, 0]
@@ -184,7 +187,7 @@ def dqn_update(train_state: TrainState, batch: dict, network, config: DQNConfig)
         "loss": loss,
         "q_mean": jnp.sum(weights * q_taken) / num_valid,
         "target_mean": jnp.sum(weights * targets) / num_valid,
-        "grad_norm": optax.global_norm(grads),
+        "grad_norm": optax.tree_utils.tree_norm(grads),
         "valid_fraction": jnp.mean(weights),
     }
     return new_state, metrics

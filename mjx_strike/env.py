@@ -243,8 +243,8 @@ class StrikeEnv:
             )
         home = jnp.asarray(model_lib.TIP_HOME) - jnp.asarray(self.mj_model.body("tip_body").pos)
         qpos = qpos.at[jnp.asarray(idx.drive_qpos)].set(home)
-        data = mjx.make_data(self.mj_model).replace(qpos=qpos, ctrl=home)
-        return mjx.forward(self.model_for(params), data)
+        # No forward pass needed: observations read qpos, and mjx.step starts with one.
+        return mjx.make_data(self.mj_model).replace(qpos=qpos, ctrl=home)
 
     @staticmethod
     def _free_qpos(pose, height):
@@ -265,7 +265,7 @@ class StrikeEnv:
         return target, obstacles
 
     def run_strike(self, params, data, action):
-        """Simulate one strike. Returns (data, plan, obstacle path length [M])."""
+        """Simulate one strike. Returns (data, plan)."""
         model = self.model_for(params)
         target, _ = self.object_poses(data)
         plan = strike_lib.strike_plan(target, params.target_size, action, self.config.strike, self.timestep)
@@ -282,21 +282,23 @@ class StrikeEnv:
         stroke_ctrl = plan.tip_path - offset + self._velocity_lead * plan.tip_velocity
         stroke_ctrl = jnp.where(plan.reachable, stroke_ctrl, home)
 
-        def substep(carry, ctrl):
-            data, travelled = carry
-            before = self.object_poses(data)[1][:, :2]
-            data = mjx.step(model, data.replace(ctrl=ctrl))
-            travelled = travelled + jnp.linalg.norm(self.object_poses(data)[1][:, :2] - before, axis=-1)
-            return (data, travelled), None
-
-        travelled = jnp.zeros((self.num_obstacles,))
-        (data, travelled), _ = jax.lax.scan(substep, (data, travelled), stroke_ctrl)
-        data = data.replace(
-            qpos=data.qpos.at[drive_qpos].set(home), qvel=data.qvel.at[drive_qvel].set(0.0)
-        )
+        # One scan over stroke and settle (one traced mjx.step): at the first settle substep
+        # the tip is lifted home, off the target, as the arm withdraws above everything.
         settle_ctrl = jnp.broadcast_to(home, (self.settle_substeps, 3))
-        (data, travelled), _ = jax.lax.scan(substep, (data, travelled), settle_ctrl)
-        return data, plan, travelled
+        ctrls = jnp.concatenate([stroke_ctrl, settle_ctrl])
+        lift = jnp.arange(self.substeps_per_strike) == self.stroke_substeps
+
+        def substep(data, inputs):
+            ctrl, lift_now = inputs
+            data = data.replace(
+                qpos=jnp.where(lift_now, data.qpos.at[drive_qpos].set(home), data.qpos),
+                qvel=jnp.where(lift_now, data.qvel.at[drive_qvel].set(0.0), data.qvel),
+                ctrl=ctrl,
+            )
+            return mjx.step(model, data), None
+
+        data, _ = jax.lax.scan(substep, data, (ctrls, lift))
+        return data, plan
 
     # ------------------------------------------------------------------------ observations
     def observe(self, data, params, goal):
@@ -374,7 +376,7 @@ class StrikeEnv:
         cfg = self.config
         action = jnp.asarray(action, jnp.int32)
         before_target, before_obstacles = self.object_poses(state.data)
-        data, plan, travelled = self.run_strike(state.params, state.data, action)
+        data, plan = self.run_strike(state.params, state.data, action)
         target, obstacles = self.object_poses(data)
 
         finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
@@ -385,7 +387,7 @@ class StrikeEnv:
         fell = target_z < 0.0  # its centre below the table top: it left the table
         out_of_bounds = jnp.any(jnp.abs(target[:2]) > TABLE_HALF_EXTENT) | fell
         success = success & ~out_of_bounds
-        displacement = jnp.sum(travelled)
+        displacement = jnp.sum(jnp.linalg.norm(obstacles[:, :2] - before_obstacles[:, :2], axis=-1))
 
         reward = cfg.distance_reward_scale * (distance_before - distance)
         reward += jnp.where(success, cfg.goal_reward, 0.0)

@@ -127,6 +127,9 @@ class ModelIndex:
     obstacle_box_geoms: tuple[int, ...]
     obstacle_cylinder_geoms: tuple[int, ...]
     obstacle_meshes: tuple[int, ...]
+    # MuJoCo re-aligns a mesh with its principal axes: for each slot, which body axis each of
+    # the prism's mesh-frame axes lies along, so a size in body axes can scale mesh vertices.
+    cylinder_mesh_axes: tuple[tuple[int, int, int], ...]
     object_geoms: tuple[int, ...]
     tip_site: int
     tip_geom: int
@@ -158,6 +161,7 @@ class ModelIndex:
             obstacle_box_geoms=box_geoms,
             obstacle_cylinder_geoms=cyl_geoms,
             obstacle_meshes=tuple(int(model.geom_dataid[g]) for g in cyl_geoms),
+            cylinder_mesh_axes=tuple(_mesh_axes(model, g) for g in cyl_geoms),
             object_geoms=(model.geom("target_geom").id,) + box_geoms + cyl_geoms,
             tip_site=model.site("tip").id,
             tip_geom=model.geom("tip_geom").id,
@@ -165,6 +169,12 @@ class ModelIndex:
             drive_qvel=tuple(int(joint(n).dofadr[0]) for n in drive),
             table_geom=model.geom("table").id,
         )
+
+
+def _mesh_axes(model, geom) -> tuple[int, int, int]:
+    rotation = np.zeros(9)
+    mujoco.mju_quat2Mat(rotation, model.geom_quat[geom])
+    return tuple(int(k) for k in np.argmax(np.abs(rotation.reshape(3, 3)), axis=0))
 
 
 def _has_body(model, name) -> bool:
@@ -276,7 +286,8 @@ def apply_params_mjx(mx, index: ModelIndex, params: ObjectParams, nominal_meshes
         meshes = list(mx._impl.mesh_convex)
         for i, mesh_id in enumerate(index.obstacle_meshes):
             nominal = nominal_meshes[i]
-            meshes[mesh_id] = nominal.replace(vert=nominal.vert * g["cylinder_scale"][i])
+            scale = g["cylinder_scale"][i][jnp.asarray(index.cylinder_mesh_axes[i])]
+            meshes[mesh_id] = nominal.replace(vert=nominal.vert * scale)
         replace["_impl.mesh_convex"] = tuple(meshes)
     return mx.tree_replace(replace)
 

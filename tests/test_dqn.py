@@ -1,4 +1,3 @@
-import dataclasses
 import functools
 
 import jax
@@ -19,18 +18,20 @@ from mjx_strike.dqn import (
 from mjx_strike.networks import NUM_ACTIONS, apply_q, init_network, make_network
 from mjx_strike.replay import replay_add_batch, replay_init, replay_sample
 
-CONFIG = DQNConfig(batch_size=8, epsilon_decay_steps=100)
+CONFIG = DQNConfig(batch_size=128, epsilon_decay_steps=1000)
 
 
 @pytest.fixture(scope="module")
 def lowlevel():
     network = make_network("lowlevel")
-    state = create_train_state(init_network("lowlevel", jax.random.key(0)), CONFIG)
+    init = jax.jit(lambda key: create_train_state(init_network("lowlevel", key), CONFIG))
     update = jax.jit(functools.partial(dqn_update, network=network, config=CONFIG))
-    return network, state, update
+    make_batch = jax.jit(lowlevel_batch)
+    return network, init, update, make_batch
 
 
-def lowlevel_batch(key, size, valid=None):
+def lowlevel_batch(key, valid):
+    size = valid.shape[0]
     keys = jax.random.split(key, 4)
     return {
         "obs": jax.random.uniform(keys[0], (size, 6), minval=-0.25, maxval=0.25),
@@ -38,7 +39,7 @@ def lowlevel_batch(key, size, valid=None):
         "reward": jax.random.normal(keys[2], (size,)),
         "next_obs": jax.random.uniform(keys[3], (size, 6), minval=-0.25, maxval=0.25),
         "terminal": jnp.arange(size) % 3 == 0,
-        "valid": jnp.ones(size, bool) if valid is None else valid,
+        "valid": valid,
     }
 
 
@@ -71,10 +72,10 @@ def test_huber_loss_by_hand():
 
 
 def test_soft_target_update(lowlevel):
-    _, state, update = lowlevel
-    distinct_target = init_network("lowlevel", jax.random.key(7))["params"]
-    state = state.replace(target_params=distinct_target)
-    new_state, metrics = update(state, lowlevel_batch(jax.random.key(1), 8))
+    _, init, update, make_batch = lowlevel
+    distinct_target = init(jax.random.key(7)).params
+    state = init(jax.random.key(0)).replace(target_params=distinct_target)
+    new_state, metrics = update(state, make_batch(jax.random.key(1), jnp.ones(8, bool)))
     assert int(new_state.step) == 1 and np.isfinite(float(metrics["loss"]))
 
     def check(new_target, new_online, old_target):
@@ -86,9 +87,10 @@ def test_soft_target_update(lowlevel):
 
 
 def test_invalid_transitions_are_ignored(lowlevel):
-    _, state, update = lowlevel
+    _, init, update, make_batch = lowlevel
+    state = init(jax.random.key(0))
     valid = jnp.array([True, False, True, True, False, True, True, False])
-    batch = lowlevel_batch(jax.random.key(2), 8, valid)
+    batch = make_batch(jax.random.key(2), valid)
     # What a physics blow-up leaves behind: NaN and inf in the invalid items.
     broken = dict(batch)
     broken["obs"] = batch["obs"].at[1].set(jnp.nan)
@@ -105,27 +107,25 @@ def test_invalid_transitions_are_ignored(lowlevel):
     )
 
 
-def test_global_update_with_batch_norm():
-    network = make_network("global")
-    state = create_train_state(init_network("global", jax.random.key(3)), CONFIG)
-    keys = jax.random.split(jax.random.key(4), 4)
-
-    def global_obs(key):
-        heightmap_key, vector_key = jax.random.split(key)
-        return {
-            "heightmap": jax.random.uniform(heightmap_key, (3, 224, 224, 1), maxval=0.08),
-            "vector": jax.random.uniform(vector_key, (3, 6), minval=-0.25, maxval=0.25),
-        }
-
-    obs = global_obs(keys[0])
-    batch = {
-        "obs": {**obs, "heightmap": obs["heightmap"].at[2].set(jnp.nan)},
+def global_batch(key):
+    """Three global transitions; the third is invalid and its height map is NaN."""
+    keys = jax.random.split(key, 4)
+    heightmaps = jax.random.uniform(keys[0], (2, 3, 224, 224, 1), maxval=0.08)
+    vectors = jax.random.uniform(keys[1], (2, 3, 6), minval=-0.25, maxval=0.25)
+    return {
+        "obs": {"heightmap": heightmaps[0].at[2].set(jnp.nan), "vector": vectors[0]},
         "action": jnp.array([0, 5, 9], jnp.int32),
         "reward": jnp.array([1.0, -0.5, 0.0]),
-        "next_obs": global_obs(keys[1]),
+        "next_obs": {"heightmap": heightmaps[1], "vector": vectors[1]},
         "terminal": jnp.array([False, True, False]),
         "valid": jnp.array([True, True, False]),
     }
+
+
+def test_global_update_with_batch_norm():
+    network = make_network("global")
+    state = jax.jit(lambda key: create_train_state(init_network("global", key), CONFIG))(jax.random.key(3))
+    batch = jax.jit(global_batch)(jax.random.key(4))
     new_state, metrics = jax.jit(functools.partial(dqn_update, network=network, config=CONFIG))(state, batch)
     assert all(np.all(np.isfinite(leaf)) for leaf in jax.tree_util.tree_leaves(new_state))
     assert np.isfinite(float(metrics["loss"]))
@@ -166,15 +166,14 @@ def best_strike(obs):
     return jnp.floor(angle / (2 * jnp.pi / NUM_ACTIONS)).astype(jnp.int32) % NUM_ACTIONS
 
 
-def test_learns_contextual_bandit():
+def test_learns_contextual_bandit(lowlevel):
     """Reward 1 for the best of 16 actions, which depends on the observation.
 
     Runs the real acting, replay and update path in one jitted scan. A learner
     that ignores the observation (or never learns) picks the best action on
     about 1/16 of observations; the greedy policy must get it on > 80 %.
     """
-    config = dataclasses.replace(CONFIG, batch_size=128, epsilon_decay_steps=1000)
-    network = make_network("lowlevel")
+    network, init, _, _ = lowlevel
     num_envs, num_steps = 16, 3000
 
     def random_obs(key):
@@ -185,7 +184,7 @@ def test_learns_contextual_bandit():
         obs_key, act_key, next_key, sample_key = jax.random.split(key, 4)
         obs = random_obs(obs_key)
         q_values, _ = apply_q(network, online_variables(state), obs)
-        action = epsilon_greedy(act_key, q_values, epsilon_at(state.step, config))
+        action = epsilon_greedy(act_key, q_values, epsilon_at(state.step, CONFIG))
         transitions = {
             "obs": obs,
             "action": action,
@@ -195,14 +194,12 @@ def test_learns_contextual_bandit():
             "valid": jnp.ones(num_envs, bool),
         }
         buffer = replay_add_batch(buffer, transitions)
-        batch = replay_sample(buffer, sample_key, config.batch_size)
-        state, metrics = dqn_update(state, batch, network, config)
+        batch = replay_sample(buffer, sample_key, CONFIG.batch_size)
+        state, metrics = dqn_update(state, batch, network, CONFIG)
         return (state, buffer), metrics["loss"]
 
     @jax.jit
-    def train(key):
-        init_key, scan_key = jax.random.split(key)
-        state = create_train_state(init_network("lowlevel", init_key), config)
+    def train(state, key):
         example = {
             "obs": jnp.zeros(6),
             "action": jnp.zeros((), jnp.int32),
@@ -212,11 +209,11 @@ def test_learns_contextual_bandit():
             "valid": jnp.zeros((), bool),
         }
         buffer = replay_init(example, 10_000)
-        (state, _), losses = jax.lax.scan(train_step, (state, buffer), jax.random.split(scan_key, num_steps))
+        (state, _), losses = jax.lax.scan(train_step, (state, buffer), jax.random.split(key, num_steps))
         return state, losses
 
-    state, losses = train(jax.random.key(10))
-    test_obs = jax.random.uniform(jax.random.key(11), (4096, 6), minval=-1.0, maxval=1.0)
+    state, losses = train(init(jax.random.key(10)), jax.random.key(11))
+    test_obs = jax.random.uniform(jax.random.key(12), (4096, 6), minval=-1.0, maxval=1.0)
     q_values, _ = apply_q(network, online_variables(state), test_obs)
     accuracy = float(jnp.mean(jnp.argmax(q_values, axis=-1) == best_strike(test_obs)))
     assert accuracy > 0.8, f"greedy accuracy {accuracy:.3f}; final loss {float(losses[-1]):.4f}"

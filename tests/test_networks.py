@@ -18,7 +18,7 @@ from mjx_strike.networks import (
 def lowlevel():
     network = make_network("lowlevel")
     variables = jax.jit(lambda key: init_network("lowlevel", key))(jax.random.key(0))
-    return network, variables
+    return network, variables, jax.jit(lambda v, o: apply_q(network, v, o))
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +30,7 @@ def global_net():
         "heightmap": jax.random.uniform(keys[0], (2, 224, 224, 1), maxval=0.08),
         "vector": jax.random.uniform(keys[1], (2, 6), minval=-0.25, maxval=0.25),
     }
-    apply_train = jax.jit(lambda v, o: apply_q(network, v, o, train=True))
+    apply_train = jax.jit(lambda v, o, mask=None: apply_q(network, v, o, train=True, mask=mask))
     apply_eval = jax.jit(lambda v, o: apply_q(network, v, o, train=False))
     return network, variables, obs, apply_train, apply_eval
 
@@ -43,24 +43,24 @@ def test_make_network_types_and_unknown_agent():
 
 
 def test_lowlevel_shapes(lowlevel):
-    network, variables = lowlevel
+    _, variables, apply = lowlevel
     assert "batch_stats" not in variables
     shapes = jax.tree_util.tree_map(jnp.shape, variables["params"])
     # 6-d input seen as 8 features after the (cos, sin) yaw encoding.
     assert shapes["hidden_0"]["kernel"] == (8, 128)
     assert shapes["hidden_1"]["kernel"] == (128, 128)
     assert shapes["q_values"]["kernel"] == (128, 16)
-    q, new_stats = apply_q(network, variables, jnp.zeros((5, 6)))
+    q, new_stats = apply(variables, jnp.zeros((5, 6)))
     assert q.shape == (5, 16) and new_stats is None
 
 
 def test_yaw_encoding_is_periodic(lowlevel):
-    network, variables = lowlevel
+    _, variables, apply = lowlevel
     obs = jnp.array([[0.1, -0.05, 0.3, 0.0, 0.1, -2.0]])
     wrapped = obs.at[0, 2].add(2 * np.pi).at[0, 5].add(-2 * np.pi)
     np.testing.assert_allclose(encode_pose_goal(obs), encode_pose_goal(wrapped), atol=1e-6)
-    q, _ = apply_q(network, variables, obs)
-    q_wrapped, _ = apply_q(network, variables, wrapped)
+    q, _ = apply(variables, obs)
+    q_wrapped, _ = apply(variables, wrapped)
     np.testing.assert_allclose(q, q_wrapped, atol=1e-5)
 
 
@@ -101,3 +101,16 @@ def test_global_batch_norm_modes(global_net):
     np.testing.assert_allclose(q_train_updated, q_train, rtol=1e-5, atol=1e-5)
     assert not np.allclose(q_eval_updated, q_eval)
     assert not np.allclose(q_eval_updated, q_train)
+
+
+def test_global_batch_norm_mask(global_net):
+    """Items masked out (invalid transitions) leave no trace in the batch statistics."""
+    _, variables, obs, apply_train, _ = global_net
+    garbage = {"heightmap": obs["heightmap"].at[1].multiply(50.0), "vector": obs["vector"]}
+    q_masked, stats_masked = apply_train(variables, garbage, jnp.array([True, False]))
+    first_only = jax.tree_util.tree_map(lambda x: x[:1], obs)
+    q_first, stats_first = apply_train(variables, first_only, jnp.array([True]))
+    np.testing.assert_allclose(q_masked[:1], q_first, rtol=1e-4, atol=1e-5)
+    jax.tree_util.tree_map(
+        lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-6), stats_masked, stats_first
+    )

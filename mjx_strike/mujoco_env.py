@@ -1,0 +1,404 @@
+"""The plain-MuJoCo twin of the strike environment: the whole UR5 arm, one scene, one strike a step.
+
+The MJX environment (``env.py``) drives a lone striking sphere along the arm's tip path; this twin
+compiles ``model.full_model`` for one :class:`~mjx_strike.scene.Scene` with its exact sizes and
+drives the six arm joints on their position servos. Both decode a strike with the same code
+(``strike.strike_plan``, ``kinematics``), and they share the observation, reward, success and
+out-of-bounds rules, so a policy trained in MJX runs here unchanged and the parity test measures
+only what the simulated arm changes.
+
+One strike, as the arm executes it: from where the tip is, up to the safe height, across, and down
+to the pre-strike point (``strike.transfer_path``); a short dwell so that the servos catch up; the
+stroke of ``strike_plan``; straight up to the safe height; then the settle time of MJX. Every tip
+waypoint goes through ``kinematics.tip_inverse_kinematics``. A strike whose stroke or transfer
+leaves the arm's workspace is reported as unreachable and not executed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from mjx_strike import heightmap, kinematics, model as model_lib, strike as strike_lib
+from mjx_strike.env import EnvConfig, quaternion_of_yaw, yaw_of_quaternion
+from mjx_strike.scene import TABLE_HALF_EXTENT, Scene, SceneError
+
+
+@dataclasses.dataclass(frozen=True)
+class ObjectDefaults:
+    """Physical parameters a scene may leave out (the authors' values: friction 1.1, 0.1 kg
+    obstacles; 0.2 kg for the target)."""
+
+    friction: float = 1.1
+    target_mass: float = 0.2
+    obstacle_mass: float = 0.1
+
+
+def scene_to_params(scene: Scene, defaults: ObjectDefaults = ObjectDefaults()):
+    """``(ObjectParams, target pose [3], obstacle poses [M, 3])`` of a scene, as NumPy arrays.
+
+    M is 0 for a scene without obstacles (the model is then compiled without obstacle bodies) and
+    ``model.NUM_OBSTACLE_SLOTS`` otherwise; slots the scene does not fill are marked absent.
+    Cylinders become ``KIND_CYLINDER`` with size [r, r, h], cubes and cuboids ``KIND_BOX``.
+    """
+    count = len(scene.obstacles)
+    if count > model_lib.NUM_OBSTACLE_SLOTS:
+        raise SceneError(
+            f"scene {scene.name!r}: obstacles: {count} obstacles, but the model has "
+            f"{model_lib.NUM_OBSTACLE_SLOTS} obstacle slots"
+        )
+    slots = model_lib.NUM_OBSTACLE_SLOTS if count else 0
+    kind = np.full(slots, model_lib.KIND_BOX, np.int32)
+    size = np.tile(np.array([0.05, 0.05, 0.04]), (slots, 1))
+    mass = np.full(slots, defaults.obstacle_mass)
+    present = np.zeros(slots, bool)
+    poses = np.zeros((slots, 3))
+    for i, obstacle in enumerate(scene.obstacles):
+        if obstacle.shape == "cylinder":
+            kind[i] = model_lib.KIND_CYLINDER
+            size[i] = (obstacle.size[0], obstacle.size[0], obstacle.size[1])
+        else:
+            size[i] = obstacle.size
+        if obstacle.mass is not None:
+            mass[i] = obstacle.mass
+        present[i] = True
+        poses[i] = obstacle.pose
+    params = model_lib.ObjectParams(
+        target_size=np.asarray(scene.target_size, float),
+        target_mass=np.asarray(defaults.target_mass if scene.target_mass is None else scene.target_mass),
+        obstacle_kind=kind,
+        obstacle_size=size,
+        obstacle_mass=mass,
+        obstacle_present=present,
+        friction=np.asarray(defaults.friction if scene.friction is None else scene.friction),
+    )
+    return params, np.asarray(scene.target_pose, float), poses
+
+
+@dataclasses.dataclass(frozen=True)
+class StrikeOutcome:
+    """What one strike did. Poses are [x, y, yaw]; ``target_path`` [T, 2] is the target's centre at
+    every physics substep (the start included); ``obstacle_travel`` [M] is the path length each
+    obstacle's centre covered, the collision penalty's measure."""
+
+    action: int
+    reachable: bool
+    reward: float
+    success: bool
+    out_of_bounds: bool
+    goal_distance: float
+    target_pose: np.ndarray
+    obstacle_poses: np.ndarray
+    target_path: np.ndarray
+    obstacle_travel: np.ndarray
+    substeps: int
+
+    @property
+    def done(self) -> bool:
+        return self.success or self.out_of_bounds
+
+
+@jax.jit
+def _render_heightmap(kinds, poses, sizes, valid):
+    return heightmap.render_heightmap(kinds, poses, sizes, valid, half_extent=TABLE_HALF_EXTENT)
+
+
+def _decode_strike(target_pose, target_size, action, config, timestep):
+    plan = strike_lib.strike_plan(target_pose, target_size, action, config, timestep)
+    return plan, strike_lib.pre_strike_position(plan, config, timestep)
+
+
+# Compiled once per process: the strike decoder and the inverse kinematics run eagerly far too
+# slowly (hundreds of milliseconds a call) for an evaluation loop.
+_decode_strike_jit = jax.jit(_decode_strike, static_argnums=(3, 4))
+_tip_ik_jit = jax.jit(kinematics.tip_inverse_kinematics)
+
+
+IK_CHUNK = 256
+
+
+def _hold(path, count):
+    return np.repeat(path[-1:], count, 0)
+
+
+def _unwrap_from(previous, path):
+    return np.unwrap(np.concatenate([previous[None], path]), axis=0)[1:]
+
+
+def tip_ik(points) -> tuple[np.ndarray, bool]:
+    """Joint angles [P, 6] for tip points [P, 3] and whether all are reachable.
+
+    Points go through in chunks of ``IK_CHUNK`` (the last one padded) so that one shape is ever
+    compiled.
+    """
+    points = np.asarray(points, np.float32).reshape(-1, 3)
+    count = len(points)
+    padded = IK_CHUNK * max(1, math.ceil(count / IK_CHUNK))
+    batch = np.concatenate([points, np.repeat(points[-1:], padded - count, 0)])
+    joints, reachable = [], []
+    for chunk in batch.reshape(-1, IK_CHUNK, 3):
+        q, ok = _tip_ik_jit(chunk)
+        joints.append(np.asarray(q, float))
+        reachable.append(np.asarray(ok))
+    return np.concatenate(joints)[:count], bool(np.all(np.concatenate(reachable)[:count]))
+
+
+class MujocoStrikeEnv:
+    """One scene in plain MuJoCo with the full UR5 (see the module docstring).
+
+    ``config`` is the MJX environment's :class:`EnvConfig`: its task sets the observation
+    ("lowlevel": the 6-d pose and goal; "global": a dict with the height map too) and whether the
+    collision penalty enters the reward; its strike settings and goal threshold are used as they
+    are. ``transfer_speed`` (m/s) paces the arm's moves between strikes, ``smoothing_time`` (s) is
+    the window of the set-point smoothing, ``dwell_time`` (s) how long the arm holds still at the
+    pre-strike point before the stroke (at least two smoothing windows). ``frame_hook``, when
+    given, is called with ``(model, data)`` every ``frame_every`` substeps (for videos).
+    """
+
+    def __init__(
+        self,
+        scene: Scene,
+        config: EnvConfig = EnvConfig(),
+        defaults: ObjectDefaults = ObjectDefaults(),
+        transfer_speed: float = 1.0,
+        dwell_time: float = 0.1,
+        smoothing_time: float = 0.04,
+        solver_iterations: int = 50,
+        frame_hook: Callable[[mujoco.MjModel, mujoco.MjData], None] | None = None,
+        frame_every: int = 4,
+    ):
+        config.validate()
+        if not transfer_speed > 0:
+            raise ValueError(f"transfer_speed must be positive, got {transfer_speed}")
+        if dwell_time < 0:
+            raise ValueError(f"dwell_time must be >= 0, got {dwell_time}")
+        self.scene = scene
+        self.config = config
+        self.params, self._start_target, self._start_obstacles = scene_to_params(scene, defaults)
+        self.model = model_lib.full_model(with_obstacles=bool(scene.obstacles), params=self.params)
+        # The model file's 4 solver iterations suit MJX's light tip; against the arm's stiff
+        # servos they leave contacts unconverged and can launch a struck box off the table.
+        self.model.opt.iterations = max(self.model.opt.iterations, solver_iterations)
+        self.model.opt.ls_iterations = max(self.model.opt.ls_iterations, solver_iterations)
+        self.data = mujoco.MjData(self.model)
+        self.index = model_lib.ModelIndex.of(self.model)
+        self.timestep = float(self.model.opt.timestep)
+        self.max_step = transfer_speed * self.timestep  # one transfer waypoint per substep
+        self.smoothing_substeps = max(1, math.ceil(smoothing_time / self.timestep))
+        # Two moving averages reach the held end point 2 (window - 1) substeps after it.
+        self.dwell_substeps = max(math.ceil(dwell_time / self.timestep), 2 * self.smoothing_substeps)
+        self.settle_substeps = max(config.strike.settle_substeps(self.timestep), 2 * self.smoothing_substeps)
+        self.frame_hook, self.frame_every = frame_hook, frame_every
+        self._drive_qpos = np.asarray(self.index.drive_qpos)
+        joint_ids = [self.model.joint(name).id for name in model_lib.ARM_JOINTS]
+        self._actuator_ids = np.array(
+            [int(np.flatnonzero(self.model.actuator_trnid[:, 0] == j)[0]) for j in joint_ids]
+        )
+        kp = self.model.actuator_gainprm[self._actuator_ids, 0]
+        kv = -self.model.actuator_biasprm[self._actuator_ids, 2]
+        damping = self.model.dof_damping[np.asarray(self.index.drive_qvel)]
+        # A position servo lags a moving set point by (kv + damping) / kp times its velocity;
+        # leading the set point by as much makes the servo a PD tracker of the joint path.
+        self._velocity_lead = (kv + damping) / kp
+        present = np.asarray(self.params.obstacle_present)
+        self._object_qpos = [self.index.target_qpos] + [
+            adr for adr, p in zip(self.index.obstacle_qpos, present) if p
+        ]
+        self.reset()
+
+    # --------------------------------------------------------------------------- state
+    def reset(self) -> np.ndarray | dict:
+        """Objects back at the scene's poses, the arm still with its tip at ``model.TIP_HOME``."""
+        mujoco.mj_resetData(self.model, self.data)
+        idx = self.index
+        qpos = self.data.qpos
+        height = self.params.target_size[2]
+        qpos[idx.target_qpos : idx.target_qpos + 7] = self._free_qpos(self._start_target, height)
+        for i, adr in enumerate(idx.obstacle_qpos):
+            qpos[adr : adr + 7] = self._obstacle_qpos(i)
+        home_q, reachable = tip_ik(np.asarray(model_lib.TIP_HOME)[None])
+        if not reachable:
+            raise RuntimeError(f"the arm cannot reach its home tip position {model_lib.TIP_HOME}")
+        self._q_command = home_q[0]
+        qpos[self._drive_qpos] = self._q_command
+        self.data.ctrl[self._actuator_ids] = self._q_command
+        mujoco.mj_forward(self.model, self.data)
+        self._tip_command = np.asarray(model_lib.TIP_HOME, float)
+        self.goal = np.asarray(self.scene.goal, float)
+        self.strikes = 0
+        self._substep_count = 0
+        return self.observe()
+
+    @staticmethod
+    def _free_qpos(pose, height) -> np.ndarray:
+        quaternion = np.asarray(quaternion_of_yaw(np.float32(pose[2])), float)
+        return np.concatenate([[pose[0], pose[1], height / 2], quaternion])
+
+    def _obstacle_qpos(self, slot: int) -> np.ndarray:
+        height = self.params.obstacle_size[slot, 2]
+        if self.params.obstacle_present[slot]:
+            return self._free_qpos(self._start_obstacles[slot], height)
+        # An absent slot's geoms sit PARK_HEIGHT above its body: lowering the body by as much
+        # rests them on the floor plane, still, far off the table.
+        park = np.array([1.0 + slot, 1.0, height / 2 - model_lib.PARK_HEIGHT])
+        return np.concatenate([park, [1.0, 0.0, 0.0, 0.0]])
+
+    def set_goal(self, goal) -> None:
+        """Strike towards another goal (x, y, yaw), e.g. the next waypoint of a plan."""
+        self.goal = np.asarray(goal, float).reshape(3)
+
+    def object_poses(self) -> tuple[np.ndarray, np.ndarray]:
+        """Target pose [3] and the present obstacles' poses [K, 3]."""
+        free = np.array([self.data.qpos[adr : adr + 7] for adr in self._object_qpos])
+        poses = np.concatenate([free[:, :2], np.asarray(yaw_of_quaternion(free[:, 3:7]))[:, None]], 1)
+        return poses[0], poses[1:]
+
+    def tip_position(self) -> np.ndarray:
+        return self.data.site_xpos[self.index.tip_site].copy()
+
+    def observe(self) -> np.ndarray | dict:
+        """The observation env.py's ``observe`` gives for the same poses (float32)."""
+        target, obstacles = self.object_poses()
+        vector = np.concatenate([target, self.goal]).astype(np.float32)
+        if self.config.task == "lowlevel":
+            return vector
+        kinds, poses, sizes = self.scene_geometry(target, obstacles)
+        obs = {"vector": vector, "object_kinds": kinds, "object_poses": poses, "object_sizes": sizes}
+        if self.config.render_heightmap:
+            obs["heightmap"] = self.heightmap(kinds, poses, sizes)
+        return obs
+
+    def scene_geometry(self, target, obstacles):
+        """Kinds [K], poses [K, 3] and sizes [K, 3] of the target and the present obstacles."""
+        present = np.asarray(self.params.obstacle_present)
+        is_box = np.asarray(self.params.obstacle_kind)[present] == model_lib.KIND_BOX
+        kinds = np.concatenate(
+            [[heightmap.SHAPE_BOX], np.where(is_box, heightmap.SHAPE_BOX, heightmap.SHAPE_CYLINDER)]
+        ).astype(np.int32)
+        poses = np.concatenate([target[None], obstacles]).astype(np.float32)
+        sizes = np.concatenate(
+            [np.asarray(self.params.target_size)[None], np.asarray(self.params.obstacle_size)[present]]
+        ).astype(np.float32)
+        return kinds, poses, sizes
+
+    def heightmap(self, kinds, poses, sizes) -> np.ndarray:
+        if self.config.heightmap_resolution != 224:
+            raise ValueError("the plain-MuJoCo environment renders 224 x 224 height maps only")
+        hmap = _render_heightmap(kinds, poses, sizes, np.ones(len(kinds), bool))
+        return np.asarray(hmap)[..., None]
+
+    # --------------------------------------------------------------------------- strike
+    def _smooth(self, held, path):
+        """Twice a moving average of ``smoothing_substeps`` over the set points, ``held`` before:
+        the servos then see bounded accelerations instead of velocity steps, which would leave
+        the arm ringing when the stroke starts. Needs ``path`` to end with that many held rows."""
+        window = self.smoothing_substeps
+        if window <= 1:
+            return path
+        padded = np.concatenate([np.repeat(held[None], 2 * window, 0), path])
+        kernel = np.ones(window) / window
+        for _ in range(2):
+            padded = np.apply_along_axis(lambda c: np.convolve(c, kernel, "full")[: len(c)], 0, padded)
+        return padded[2 * window :]
+
+    def plan_motion(self, action: int):
+        """The arm's joint set points for one strike, one row per substep, or None if unreachable.
+
+        Returns ``(joint path [T, 6], plan, tip position at the end)``; the path runs transfer,
+        dwell, stroke, withdrawal and settle, so T is the strike's substep count.
+        """
+        cfg = self.config.strike
+        target, _ = self.object_poses()
+        plan, pre_strike = _decode_strike_jit(
+            jnp.asarray(target, jnp.float32),
+            jnp.asarray(self.params.target_size, jnp.float32),
+            jnp.asarray(action, jnp.int32),
+            cfg,
+            self.timestep,
+        )
+        plan = jax.tree.map(np.asarray, plan)
+        if not plan.reachable:
+            return None, plan, None
+        approach = strike_lib.transfer_path(self._tip_command, np.asarray(pre_strike), cfg, self.max_step)
+        stroke_end = plan.tip_path[-1].astype(float)
+        raised = np.array([stroke_end[0], stroke_end[1], cfg.safe_height])
+        withdrawal = strike_lib.transfer_path(stroke_end, raised, cfg, self.max_step)
+        withdrawal_tip = withdrawal[-1]
+        q_moves, reachable = tip_ik(np.concatenate([approach, withdrawal]))
+        if not reachable:
+            return None, plan, None
+        q_approach, q_withdrawal = q_moves[: len(approach)], q_moves[len(approach) :]
+        stroke = plan.joint_path.astype(float)
+        # The closed-form IK wraps angles to [-pi, pi); the servos need a continuous path.
+        start = self._q_command
+        q_approach = _unwrap_from(start, q_approach)
+        stroke = _unwrap_from(q_approach[-1], stroke)
+        q_withdrawal = _unwrap_from(stroke[-1], q_withdrawal)
+        approach = self._smooth(start, np.concatenate([q_approach, _hold(q_approach, self.dwell_substeps)]))
+        withdrawal = self._smooth(stroke[-1], np.concatenate([q_withdrawal, _hold(q_withdrawal, self.settle_substeps)]))
+        return np.concatenate([approach, stroke, withdrawal]), plan, withdrawal_tip
+
+    def step(self, action: int) -> StrikeOutcome:
+        """Execute strike ``action`` (0..15) and return what it did."""
+        action = int(action)
+        if not 0 <= action < strike_lib.NUM_ACTIONS:
+            raise ValueError(f"action must be in [0, {strike_lib.NUM_ACTIONS}), got {action}")
+        idx = self.index
+        before_target, before_obstacles = self.object_poses()
+        path, _, end_tip = self.plan_motion(action)
+        target_path = [before_target[:2].copy()]
+        travel = np.zeros(len(before_obstacles))
+        if path is not None:
+            velocity = np.diff(np.concatenate([self._q_command[None], path]), axis=0) / self.timestep
+            controls = path + self._velocity_lead * velocity
+            obstacle_adr = self._object_qpos[1:]
+            qpos = self.data.qpos
+            previous = np.array([qpos[a : a + 2] for a in obstacle_adr]).reshape(-1, 2)
+            for ctrl in controls:
+                self.data.ctrl[self._actuator_ids] = ctrl
+                mujoco.mj_step(self.model, self.data)
+                self._substep_count += 1
+                current = np.array([qpos[a : a + 2] for a in obstacle_adr]).reshape(-1, 2)
+                travel += np.linalg.norm(current - previous, axis=1)
+                previous = current
+                target_path.append(qpos[idx.target_qpos : idx.target_qpos + 2].copy())
+                if self.frame_hook is not None and self._substep_count % self.frame_every == 0:
+                    self.frame_hook(self.model, self.data)
+            self._q_command = path[-1]
+            self._tip_command = end_tip
+        self.strikes += 1
+        return self._outcome(action, path is not None, before_target, np.array(target_path), travel)
+
+    def _outcome(self, action, reachable, before_target, target_path, travel) -> StrikeOutcome:
+        """Reward, success and out-of-bounds exactly as ``StrikeEnv.step_one`` computes them."""
+        cfg = self.config
+        target, obstacles = self.object_poses()
+        distance_before = float(np.linalg.norm(before_target[:2] - self.goal[:2]))
+        distance = float(np.linalg.norm(target[:2] - self.goal[:2]))
+        target_z = self.data.qpos[self.index.target_qpos + 2]
+        out_of_bounds = bool(np.any(np.abs(target[:2]) > TABLE_HALF_EXTENT) or target_z < 0.0)
+        success = distance < cfg.goal_threshold and not out_of_bounds
+        reward = cfg.distance_reward_scale * (distance_before - distance)
+        reward += cfg.goal_reward if success else 0.0
+        reward -= cfg.out_of_bounds_penalty if out_of_bounds else 0.0
+        if cfg.task == "global":
+            reward -= cfg.collision_penalty_scale * float(travel.sum())
+        return StrikeOutcome(
+            action=action,
+            reachable=reachable,
+            reward=float(reward),
+            success=success,
+            out_of_bounds=out_of_bounds,
+            goal_distance=distance,
+            target_pose=target,
+            obstacle_poses=obstacles,
+            target_path=target_path,
+            obstacle_travel=travel,
+            substeps=len(target_path) - 1,
+        )

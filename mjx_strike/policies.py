@@ -1,0 +1,103 @@
+"""Policies for evaluation: callables from one environment's observation to one strike (0..15).
+
+* :func:`load_policy` reads a trained checkpoint (``mjx_strike.checkpoint``) and acts greedily on
+  its Q-network (``mjx_strike.networks``).
+* :func:`scripted_lowlevel_policy` strikes straight at the goal; it is a baseline for tests and
+  for running the A* framework without a trained striker, never a stand-in for one.
+
+Observations are those of the environments: the low-level striker reads the 6-d vector
+(x, y, yaw of the target, then of the goal); the global agent reads a dict with "heightmap"
+[224, 224, 1] and "vector" [6].
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_strike import networks
+from mjx_strike.strike import NUM_ACTIONS
+
+
+class PolicyError(ValueError):
+    """A checkpoint that cannot be used as asked; the message names the file."""
+
+
+def scripted_lowlevel_policy(obs) -> int:
+    """The strike whose direction is closest to the straight line from the target to the goal."""
+    vector = np.asarray(obs["vector"] if isinstance(obs, dict) else obs, float)
+    heading = math.atan2(vector[4] - vector[1], vector[3] - vector[0])
+    return int(round(heading / (2 * math.pi / NUM_ACTIONS))) % NUM_ACTIONS
+
+
+class QPolicy:
+    """Greedy policy of a Q-network: the strike with the highest Q-value.
+
+    ``variables`` are the network's {"params"} or {"params", "batch_stats"}; ``config`` is the
+    training configuration stored with them.
+    """
+
+    def __init__(self, agent: str, variables: dict, config: dict | None = None, source: str = ""):
+        self.agent = agent
+        self.variables = variables
+        self.config = config or {}
+        self.source = source
+        network = networks.make_network(agent)
+
+        def greedy(variables, obs):
+            q_values, _ = networks.apply_q(network, variables, obs)
+            return jnp.argmax(q_values[0])
+
+        self._greedy = jax.jit(greedy)
+
+    def _batch(self, obs):
+        if self.agent == "lowlevel":
+            vector = obs["vector"] if isinstance(obs, dict) else obs
+            return jnp.asarray(vector, jnp.float32)[None]
+        return {
+            "heightmap": jnp.asarray(obs["heightmap"], jnp.float32)[None],
+            "vector": jnp.asarray(obs["vector"], jnp.float32)[None],
+        }
+
+    def __call__(self, obs) -> int:
+        return int(self._greedy(self.variables, self._batch(obs)))
+
+
+def _shapes(tree) -> dict:
+    leaves, _ = jax.tree_util.tree_flatten_with_path(tree)
+    return {jax.tree_util.keystr(path): np.shape(leaf) for path, leaf in leaves}
+
+
+def load_policy(checkpoint_path, agent: str) -> QPolicy:
+    """The greedy policy of the ``agent`` ("lowlevel" or "global") checkpoint at ``checkpoint_path``.
+
+    Raises :class:`PolicyError`, naming the file, when it is missing or unreadable, holds another
+    agent's network, or holds parameters that do not fit the agent's network.
+    """
+    from mjx_strike import checkpoint as checkpoint_lib
+
+    if agent not in networks.AGENTS:
+        raise ValueError(f"unknown agent {agent!r}; expected one of {networks.AGENTS}")
+    path = Path(checkpoint_path)
+    if not path.is_file():
+        raise PolicyError(f"checkpoint {path}: file not found")
+    try:
+        checkpoint = checkpoint_lib.load_checkpoint(path)
+    except Exception as error:  # any reader failure is reported as an unusable file
+        raise PolicyError(f"checkpoint {path}: cannot be read: {error}") from error
+    stored_agent = checkpoint.get("agent")
+    if stored_agent != agent:
+        raise PolicyError(
+            f"checkpoint {path}: holds a {stored_agent!r} policy, but the {agent!r} policy is needed here"
+        )
+    variables = {"params": checkpoint["params"]}
+    if checkpoint.get("batch_stats") is not None:
+        variables["batch_stats"] = checkpoint["batch_stats"]
+    expected = networks.init_network(agent, jax.random.PRNGKey(0))
+    if _shapes(variables) != _shapes(expected):
+        raise PolicyError(f"checkpoint {path}: its parameters do not fit the {agent!r} network")
+    return QPolicy(agent, variables, checkpoint.get("config"), source=str(path))

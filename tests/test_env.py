@@ -1,0 +1,182 @@
+"""The MJX environment on the CPU, with a batch of 16 and every function compiled once."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjx_strike import EnvConfig, StrikeEnv, random_policy, rollout
+from mjx_strike.networks import LowLevelQNetwork
+from mjx_strike.dqn import epsilon_greedy
+
+N = 16
+
+
+@pytest.fixture(scope="module")
+def env():
+    return StrikeEnv(EnvConfig(task="lowlevel"))
+
+
+@pytest.fixture(scope="module")
+def fns(env):
+    return {
+        "reset": jax.jit(env.reset),
+        "step": jax.jit(env.step),
+        "place": jax.jit(jax.vmap(env.place)),
+    }
+
+
+@pytest.fixture(scope="module")
+def start(fns):
+    return fns["reset"](jax.random.split(jax.random.PRNGKey(0), N))
+
+
+def placed(env, fns, state, target_xy, yaw=0.0, goal=None):
+    """``state`` with every target moved to ``target_xy`` [N, 2] and the goal set to ``goal``."""
+    target = jnp.concatenate([jnp.asarray(target_xy, jnp.float32), jnp.full((N, 1), yaw)], 1)
+    data = fns["place"](state.params, target, jnp.zeros((N, 0, 3)))
+    goal = state.goal if goal is None else jnp.asarray(goal, jnp.float32)
+    return state.replace(data=data, goal=goal, obs=jnp.concatenate([target, goal], 1))
+
+
+def test_shapes(env, start):
+    assert start.obs.shape == (N, 6)
+    assert start.reward.shape == (N,)
+    assert start.done.shape == (N,)
+    assert start.info["strikes"].shape == (N,)
+    assert env.substeps_per_strike == env.stroke_substeps + env.settle_substeps
+    # Every sampled goal is within the low-level range of the target and not already reached.
+    offset = np.asarray(start.obs[:, 3:5] - start.obs[:, :2])
+    assert np.all(np.abs(offset) <= env.config.lowlevel_goal_range + 1e-6)
+    assert np.all(np.linalg.norm(offset, axis=1) > env.config.goal_threshold)
+    # Randomised physics differs between environments.
+    assert np.unique(np.asarray(start.params.friction)).size == N
+    assert np.unique(np.asarray(start.params.target_size[:, 0])).size == N
+
+
+def test_same_seed_same_states(fns, start):
+    again = fns["reset"](jax.random.split(jax.random.PRNGKey(0), N))
+    for a, b in zip(jax.tree.leaves(start), jax.tree.leaves(again)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    actions = jnp.arange(N, dtype=jnp.int32)
+    one, two = fns["step"](start, actions), fns["step"](again, actions)
+    for a, b in zip(jax.tree.leaves(one), jax.tree.leaves(two)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    other = fns["reset"](jax.random.split(jax.random.PRNGKey(1), N))
+    assert not np.allclose(np.asarray(other.obs), np.asarray(start.obs))
+
+
+@pytest.fixture(scope="module")
+def centre_strikes(env, fns, start):
+    """Strike i from the middle of the empty table, for every i, goals far away."""
+    state = placed(env, fns, start, np.zeros((N, 2)), goal=np.tile([0.2, 0.2, 0.0], (N, 1)))
+    return state, fns["step"](state, jnp.arange(N, dtype=jnp.int32))
+
+
+def test_strike_i_moves_the_target_along_direction_i(env, centre_strikes):
+    before, after = centre_strikes
+    moved = np.asarray(after.final_obs[:, :2] - before.obs[:, :2])
+    angles = 2 * np.pi * np.arange(N) / N
+    along = moved[:, 0] * np.cos(angles) + moved[:, 1] * np.sin(angles)
+    across = -moved[:, 0] * np.sin(angles) + moved[:, 1] * np.cos(angles)
+    assert np.all(along > 0.01), along
+    assert np.all(along < 0.08), along
+    # A lowest-torque push mostly goes where it is aimed.
+    assert np.all(np.abs(across) < along)
+    assert not bool(np.any(after.metrics["unreachable"]))
+
+
+def test_distance_reward_is_the_decrease_of_goal_distance(env, centre_strikes):
+    before, after = centre_strikes
+    goal = np.asarray(before.goal[:, :2])
+    d0 = np.linalg.norm(np.asarray(before.obs[:, :2]) - goal, axis=1)
+    d1 = np.linalg.norm(np.asarray(after.final_obs[:, :2]) - goal, axis=1)
+    assert not bool(np.any(after.terminal))
+    np.testing.assert_allclose(np.asarray(after.reward), 100.0 * (d0 - d1), atol=1e-3)
+    assert np.all(np.asarray(after.info["strikes"]) == 1)
+
+
+def test_goal_reward_and_auto_reset(env, fns, start):
+    # Every goal 3 cm along its strike: the target lands within the 5 cm threshold.
+    angles = 2 * np.pi * np.arange(N) / N
+    goal = np.stack([0.03 * np.cos(angles), 0.03 * np.sin(angles), np.zeros(N)], 1)
+    state = placed(env, fns, start, np.zeros((N, 2)), goal=goal)
+    after = fns["step"](state, jnp.arange(N, dtype=jnp.int32))
+    assert bool(np.all(after.terminal)) and bool(np.all(after.metrics["success"]))
+    d1 = np.linalg.norm(np.asarray(after.final_obs[:, :2]) - goal[:, :2], axis=1)
+    np.testing.assert_allclose(np.asarray(after.reward), 100.0 * (0.03 - d1) + 100.0, atol=1e-3)
+    # Finished environments were reset inside the batch: new episode, fresh observation,
+    # while final_obs keeps where the strike really left the target.
+    assert np.all(np.asarray(after.info["strikes"]) == 0)
+    assert np.all(np.asarray(after.info["episode_success"]))
+    assert not np.allclose(np.asarray(after.obs), np.asarray(after.final_obs))
+    np.testing.assert_allclose(np.asarray(after.obs[:, :2]), np.asarray(after.data.qpos[:, :2]), atol=1e-6)
+
+
+def test_out_of_bounds(env, fns, start):
+    # Targets near the +x edge struck outwards (+x): they leave the table.
+    xy = np.tile([0.235, 0.0], (N, 1))
+    state = placed(env, fns, start, xy, goal=np.tile([-0.1, 0.0, 0.0], (N, 1)))
+    after = fns["step"](state, jnp.zeros(N, jnp.int32))
+    assert bool(np.all(after.metrics["out_of_bounds"]))
+    assert bool(np.all(after.terminal)) and not bool(np.any(after.metrics["success"]))
+    assert np.all(np.asarray(after.reward) < -99.0)
+
+
+def test_truncation_is_not_terminal(fns, start, env):
+    state = start.replace(info={**start.info, "strikes": jnp.full((N,), env.config.max_strikes - 1, jnp.int32)})
+    far = np.tile([0.2, 0.2, 0.0], (N, 1))
+    state = placed(env, fns, state, np.zeros((N, 2)), goal=far)
+    after = fns["step"](state, jnp.full((N,), 8, jnp.int32))  # away from the goal
+    assert bool(np.all(after.truncated)) and not bool(np.any(after.terminal))
+    assert bool(np.all(after.done))
+
+
+def test_nonfinite_physics_is_reset_and_marked(fns, start):
+    bad = start.replace(data=start.data.replace(qvel=start.data.qvel.at[0, 0].set(jnp.nan)))
+    after = fns["step"](bad, jnp.zeros(N, jnp.int32))
+    assert not bool(after.valid[0]) and bool(np.all(after.valid[1:]))
+    assert bool(after.metrics["nonfinite"][0])
+    assert int(after.info["nonfinite_count"][0]) == 1
+    assert int(after.info["strikes"][0]) == 0  # reset
+    assert np.all(np.isfinite(np.asarray(after.obs)))
+    assert np.all(np.isfinite(np.asarray(after.data.qpos)))
+
+
+@pytest.fixture(scope="module")
+def mlp_rollout(env):
+    network = LowLevelQNetwork()
+
+    def policy(params, obs, key):
+        variables, epsilon = params
+        return epsilon_greedy(key, network.apply(variables, obs), epsilon)
+
+    @jax.jit
+    def run(params, state, key):
+        return rollout(env, policy, params, state, key, 3)
+
+    variables = network.init(jax.random.PRNGKey(0), jnp.zeros((1, 6)))
+    return run, variables
+
+
+@pytest.mark.parametrize("epsilon", [0.0, 1.0], ids=["flax-mlp", "random"])
+def test_rollout_with_mlp_and_random_policy(mlp_rollout, start, epsilon):
+    run, variables = mlp_rollout
+    final, tr = run((variables, jnp.float32(epsilon)), start, jax.random.PRNGKey(3))
+    assert tr.obs.shape == (3, N, 6) and tr.next_obs.shape == (3, N, 6)
+    assert tr.action.shape == (3, N) and tr.action.dtype == jnp.int32
+    assert tr.reward.shape == tr.done.shape == (3, N)
+    # next_obs is the true next observation: where the following obs starts unless it reset.
+    not_done = ~np.asarray(tr.done[0])
+    np.testing.assert_allclose(np.asarray(tr.next_obs[0])[not_done], np.asarray(tr.obs[1])[not_done])
+    assert np.all(np.asarray(final.info["strikes"]) <= 3)
+    if epsilon == 0.0:
+        q = LowLevelQNetwork().apply(variables, tr.obs[0])
+        np.testing.assert_array_equal(np.asarray(tr.action[0]), np.asarray(jnp.argmax(q, -1)))
+
+
+def test_random_policy_covers_every_strike():
+    policy = random_policy(16)
+    actions = np.asarray(policy(None, jnp.zeros((4096, 6)), jax.random.PRNGKey(0)))
+    assert actions.shape == (4096,)
+    assert set(np.unique(actions)) == set(range(16))
