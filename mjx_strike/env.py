@@ -282,22 +282,19 @@ class StrikeEnv:
         stroke_ctrl = plan.tip_path - offset + self._velocity_lead * plan.tip_velocity
         stroke_ctrl = jnp.where(plan.reachable, stroke_ctrl, home)
 
-        # One scan over stroke and settle (one traced mjx.step): at the first settle substep
-        # the tip is lifted home, off the target, as the arm withdraws above everything.
-        settle_ctrl = jnp.broadcast_to(home, (self.settle_substeps, 3))
+        # The tip holds still at the end of its stroke while the objects settle (the target slides
+        # away from it), then withdraws home above everything, outside the physics.
+        hold = jnp.where(plan.reachable, plan.tip_path[-1] - offset, home)
+        settle_ctrl = jnp.broadcast_to(hold, (self.settle_substeps, 3))
         ctrls = jnp.concatenate([stroke_ctrl, settle_ctrl])
-        lift = jnp.arange(self.substeps_per_strike) == self.stroke_substeps
 
-        def substep(data, inputs):
-            ctrl, lift_now = inputs
-            data = data.replace(
-                qpos=jnp.where(lift_now, data.qpos.at[drive_qpos].set(home), data.qpos),
-                qvel=jnp.where(lift_now, data.qvel.at[drive_qvel].set(0.0), data.qvel),
-                ctrl=ctrl,
-            )
-            return mjx.step(model, data), None
+        def substep(data, ctrl):
+            return mjx.step(model, data.replace(ctrl=ctrl)), None
 
-        data, _ = jax.lax.scan(substep, data, (ctrls, lift))
+        data, _ = jax.lax.scan(substep, data, ctrls)
+        data = data.replace(
+            qpos=data.qpos.at[drive_qpos].set(home), qvel=data.qvel.at[drive_qvel].set(0.0), ctrl=home
+        )
         return data, plan
 
     # ------------------------------------------------------------------------ observations
