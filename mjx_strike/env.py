@@ -265,7 +265,11 @@ class StrikeEnv:
         return target, obstacles
 
     def run_strike(self, params, data, action):
-        """Simulate one strike. Returns (data, plan)."""
+        """Simulate one strike. Returns (data, plan, blocked).
+
+        A strike the arm cannot reach, or whose start lies on an obstacle, is not executed: the
+        tip stays home while the objects settle, and the policy sees nothing move.
+        """
         model = self.model_for(params)
         target, _ = self.object_poses(data)
         plan = strike_lib.strike_plan(target, params.target_size, action, self.config.strike, self.timestep)
@@ -273,18 +277,30 @@ class StrikeEnv:
         home = jnp.asarray(model_lib.TIP_HOME) - offset
         drive_qpos = jnp.asarray(self.index.drive_qpos)
         drive_qvel = jnp.asarray(self.index.drive_qvel)
-        start = strike_lib.pre_strike_position(plan, self.config.strike, self.timestep) - offset
-        start = jnp.where(plan.reachable, start, home)
+        pre_strike = strike_lib.pre_strike_position(plan, self.config.strike, self.timestep)
+        _, obstacles = self.object_poses(data)
+        blocked = jnp.any(
+            strike_lib.tip_start_blocked(
+                pre_strike,
+                params.obstacle_kind == model_lib.KIND_CYLINDER,
+                obstacles,
+                params.obstacle_size,
+                params.obstacle_present,
+                self.config.strike,
+            )
+        )
+        executed = plan.reachable & ~blocked
+        start = jnp.where(executed, pre_strike - offset, home)
         data = data.replace(
             qpos=data.qpos.at[drive_qpos].set(start), qvel=data.qvel.at[drive_qvel].set(0.0)
         )
         # Position servo plus a velocity lead: ctrl = p + (kv / kp) v tracks a ramp without lag.
         stroke_ctrl = plan.tip_path - offset + self._velocity_lead * plan.tip_velocity
-        stroke_ctrl = jnp.where(plan.reachable, stroke_ctrl, home)
+        stroke_ctrl = jnp.where(executed, stroke_ctrl, home)
 
         # The tip holds still at the end of its stroke while the objects settle (the target slides
         # away from it), then withdraws home above everything, outside the physics.
-        hold = jnp.where(plan.reachable, plan.tip_path[-1] - offset, home)
+        hold = jnp.where(executed, plan.tip_path[-1] - offset, home)
         settle_ctrl = jnp.broadcast_to(hold, (self.settle_substeps, 3))
         ctrls = jnp.concatenate([stroke_ctrl, settle_ctrl])
 
@@ -295,7 +311,7 @@ class StrikeEnv:
         data = data.replace(
             qpos=data.qpos.at[drive_qpos].set(home), qvel=data.qvel.at[drive_qvel].set(0.0), ctrl=home
         )
-        return data, plan
+        return data, plan, blocked
 
     # ------------------------------------------------------------------------ observations
     def observe(self, data, params, goal):
@@ -354,6 +370,7 @@ class StrikeEnv:
                 "success": false,
                 "out_of_bounds": false,
                 "unreachable": false,
+                "blocked": false,
                 "nonfinite": false,
                 "goal_distance": jnp.linalg.norm(target[:2] - goal[:2]),
                 "obstacle_displacement": zero,
@@ -373,7 +390,7 @@ class StrikeEnv:
         cfg = self.config
         action = jnp.asarray(action, jnp.int32)
         before_target, before_obstacles = self.object_poses(state.data)
-        data, plan = self.run_strike(state.params, state.data, action)
+        data, plan, blocked = self.run_strike(state.params, state.data, action)
         target, obstacles = self.object_poses(data)
 
         finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
@@ -416,6 +433,7 @@ class StrikeEnv:
                 "success": success & finite,
                 "out_of_bounds": out_of_bounds & finite,
                 "unreachable": ~plan.reachable,
+                "blocked": blocked,
                 "nonfinite": ~finite,
                 "goal_distance": jnp.where(finite, distance, 0.0),
                 "obstacle_displacement": jnp.where(finite, displacement, 0.0),

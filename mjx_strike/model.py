@@ -12,7 +12,8 @@ are not fixed in the file: :class:`ObjectParams` carries them per environment, a
 :func:`apply_params_mjx` writes them into an ``mjx.Model`` inside jit/vmap, or
 :func:`apply_params_mujoco` into a plain ``MjModel``. Every obstacle body holds a box geom and a
 16-sided prism (the cylinder, legal in MJX where box-cylinder pairs are not); the geom a scene does
-not use is parked ``PARK_HEIGHT`` above its body, far from anything it could touch.
+not use is parked ``park_height(slot)`` above its body: far from anything it could touch, and a
+metre apart between slots so that two parked geoms never meet when their obstacles are close.
 """
 
 from __future__ import annotations
@@ -32,6 +33,12 @@ NUM_OBSTACLE_SLOTS = 2
 OBSTACLE_BODIES = tuple(f"obstacle{i}" for i in range(NUM_OBSTACLE_SLOTS))
 KIND_BOX, KIND_CYLINDER = 0, 1
 PARK_HEIGHT = 2.0
+
+
+def park_height(slot):
+    """Height above its body at which obstacle slot ``slot`` parks the geom it does not use."""
+    return PARK_HEIGHT + slot
+
 # The prism in the file has radius 0.025 m and height 0.04 m; other sizes scale its vertices.
 NOMINAL_CYLINDER = (0.025, 0.04)
 ARM_JOINTS = (
@@ -85,6 +92,7 @@ def tip_model(
     tip_props = dict(
         size=np.array(flange_tip.size),
         friction=np.array(flange_tip.friction),
+        priority=flange_tip.priority,
         rgba=np.array(flange_tip.rgba),
     )
     for actuator in list(spec.actuators):
@@ -224,10 +232,12 @@ def _object_geometry(params: ObjectParams, xp):
     is_box = params.obstacle_kind == KIND_BOX
     half_box = params.obstacle_size / 2
     radius, height = params.obstacle_size[..., 0], params.obstacle_size[..., 2]
-    park = xp.asarray([0.0, 0.0, PARK_HEIGHT])
+    slots = xp.arange(params.obstacle_kind.shape[-1])
+    park = xp.stack([0.0 * slots, 0.0 * slots, park_height(slots)], -1)
     zero = xp.zeros(3)
     box_pos = xp.where((is_box & params.obstacle_present)[..., None], zero, park)
     cyl_pos = xp.where(((~is_box) & params.obstacle_present)[..., None], zero, park)
+
     obstacle_inertia = xp.where(
         is_box[..., None],
         box_inertia(params.obstacle_mass, params.obstacle_size),

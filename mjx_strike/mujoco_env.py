@@ -5,13 +5,17 @@ compiles ``model.full_model`` for one :class:`~mjx_strike.scene.Scene` with its 
 drives the six arm joints on their position servos. Both decode a strike with the same code
 (``strike.strike_plan``, ``kinematics``), and they share the observation, reward, success and
 out-of-bounds rules, so a policy trained in MJX runs here unchanged and the parity test measures
-only what the simulated arm changes.
+what the simulated arm changes.
 
 One strike, as the arm executes it: from where the tip is, up to the safe height, across, and down
-to the pre-strike point (``strike.transfer_path``); a short dwell so that the servos catch up; the
-stroke of ``strike_plan``; straight up to the safe height; then the settle time of MJX. Every tip
-waypoint goes through ``kinematics.tip_inverse_kinematics``. A strike whose stroke or transfer
-leaves the arm's workspace is reported as unreachable and not executed.
+to the pre-strike point (``strike.transfer_path``); a dwell there; the stroke of ``strike_plan``;
+the settle time of MJX with the tip held at the stroke's end; straight up to the safe height.
+Every tip waypoint goes through ``kinematics.tip_inverse_kinematics``, and the servos track the
+joint path with a velocity lead.
+The set points of the moves between strokes are smoothed so that the arm is at rest when the stroke
+begins, as the MJX tip is. A strike is not executed, and says why, when a waypoint is outside the
+arm's workspace ("unreachable") or when the tip would come down on an obstacle ("blocked"; MJX
+would place its tip inside that obstacle).
 """
 
 from __future__ import annotations
@@ -32,8 +36,8 @@ from mjx_strike.scene import TABLE_HALF_EXTENT, Scene, SceneError
 
 @dataclasses.dataclass(frozen=True)
 class ObjectDefaults:
-    """Physical parameters a scene may leave out (the authors' values: friction 1.1, 0.1 kg
-    obstacles; 0.2 kg for the target)."""
+    """Physical parameters a scene may leave out: the authors' friction 1.1 and 0.1 kg obstacles,
+    and the model file's 0.2 kg target."""
 
     friction: float = 1.1
     target_mass: float = 0.2
@@ -83,12 +87,14 @@ def scene_to_params(scene: Scene, defaults: ObjectDefaults = ObjectDefaults()):
 
 @dataclasses.dataclass(frozen=True)
 class StrikeOutcome:
-    """What one strike did. Poses are [x, y, yaw]; ``target_path`` [T, 2] is the target's centre at
-    every physics substep (the start included); ``obstacle_travel`` [M] is the path length each
-    obstacle's centre covered, the collision penalty's measure."""
+    """What one strike did. ``status`` is that of its :class:`ArmMotion`; a strike that was not
+    executed left everything where it was. Poses are [x, y, yaw]; ``target_path`` [T, 2] is the
+    target's centre at every physics substep (the start included); ``obstacle_displacement`` [K]
+    is how far each obstacle's centre moved, the collision penalty's measure."""
 
     action: int
-    reachable: bool
+    status: str
+    blocking_obstacle: int | None
     reward: float
     success: bool
     out_of_bounds: bool
@@ -96,17 +102,35 @@ class StrikeOutcome:
     target_pose: np.ndarray
     obstacle_poses: np.ndarray
     target_path: np.ndarray
-    obstacle_travel: np.ndarray
+    obstacle_displacement: np.ndarray
     substeps: int
+
+    @property
+    def executed(self) -> bool:
+        return self.status == "executed"
 
     @property
     def done(self) -> bool:
         return self.success or self.out_of_bounds
 
 
-@jax.jit
-def _render_heightmap(kinds, poses, sizes, valid):
-    return heightmap.render_heightmap(kinds, poses, sizes, valid, half_extent=TABLE_HALF_EXTENT)
+@dataclasses.dataclass(frozen=True)
+class ArmMotion:
+    """One strike as the arm would execute it.
+
+    ``status`` is "executed" (the motion is valid), "unreachable" (a tip waypoint lies outside the
+    arm's workspace) or "blocked" (the tip would come down on obstacle ``blocking_obstacle`` at
+    the pre-strike point). ``joint_path`` [T, 6] holds the joint set points, one per substep, of
+    the approach and dwell (the first ``stroke_start`` rows), the stroke, the settle (the tip held
+    at the stroke's end) and the withdrawal; ``end_tip`` is where the tip waits afterwards.
+    """
+
+    status: str
+    plan: strike_lib.StrikePlan
+    joint_path: np.ndarray | None = None
+    end_tip: np.ndarray | None = None
+    stroke_start: int = 0
+    blocking_obstacle: int | None = None
 
 
 def _decode_strike(target_pose, target_size, action, config, timestep):
@@ -118,6 +142,7 @@ def _decode_strike(target_pose, target_size, action, config, timestep):
 # slowly (hundreds of milliseconds a call) for an evaluation loop.
 _decode_strike_jit = jax.jit(_decode_strike, static_argnums=(3, 4))
 _tip_ik_jit = jax.jit(kinematics.tip_inverse_kinematics)
+_render_heightmap_jit = jax.jit(heightmap.render_heightmap, static_argnames=("resolution", "half_extent"))
 
 
 IK_CHUNK = 256
@@ -167,7 +192,7 @@ class MujocoStrikeEnv:
         config: EnvConfig = EnvConfig(),
         defaults: ObjectDefaults = ObjectDefaults(),
         transfer_speed: float = 1.0,
-        dwell_time: float = 0.1,
+        dwell_time: float = 0.15,
         smoothing_time: float = 0.04,
         solver_iterations: int = 50,
         frame_hook: Callable[[mujoco.MjModel, mujoco.MjData], None] | None = None,
@@ -186,14 +211,15 @@ class MujocoStrikeEnv:
         # servos they leave contacts unconverged and can launch a struck box off the table.
         self.model.opt.iterations = max(self.model.opt.iterations, solver_iterations)
         self.model.opt.ls_iterations = max(self.model.opt.ls_iterations, solver_iterations)
-        self.data = mujoco.MjData(self.model)
         self.index = model_lib.ModelIndex.of(self.model)
+        self._switch_off_parked_geoms()
+        self.data = mujoco.MjData(self.model)
         self.timestep = float(self.model.opt.timestep)
-        self.max_step = transfer_speed * self.timestep  # one transfer waypoint per substep
+        self.max_step = transfer_speed * self.timestep  # transfer waypoints: one per substep
         self.smoothing_substeps = max(1, math.ceil(smoothing_time / self.timestep))
         # Two moving averages reach the held end point 2 (window - 1) substeps after it.
         self.dwell_substeps = max(math.ceil(dwell_time / self.timestep), 2 * self.smoothing_substeps)
-        self.settle_substeps = max(config.strike.settle_substeps(self.timestep), 2 * self.smoothing_substeps)
+        self.settle_substeps = config.strike.settle_substeps(self.timestep)
         self.frame_hook, self.frame_every = frame_hook, frame_every
         self._drive_qpos = np.asarray(self.index.drive_qpos)
         joint_ids = [self.model.joint(name).id for name in model_lib.ARM_JOINTS]
@@ -211,6 +237,17 @@ class MujocoStrikeEnv:
             adr for adr, p in zip(self.index.obstacle_qpos, present) if p
         ]
         self.reset()
+
+    def _switch_off_parked_geoms(self) -> None:
+        """The geom a present obstacle does not use is parked above its body, where it never
+        touches anything it should, so it stops colliding. (An absent slot keeps
+        its geoms: they hold it at rest on the floor, off the table.)"""
+        idx = self.index
+        for slot, (box, cylinder) in enumerate(zip(idx.obstacle_box_geoms, idx.obstacle_cylinder_geoms)):
+            if self.params.obstacle_present[slot]:
+                unused = cylinder if self.params.obstacle_kind[slot] == model_lib.KIND_BOX else box
+                self.model.geom_contype[unused] = 0
+                self.model.geom_conaffinity[unused] = 0
 
     # --------------------------------------------------------------------------- state
     def reset(self) -> np.ndarray | dict:
@@ -244,9 +281,9 @@ class MujocoStrikeEnv:
         height = self.params.obstacle_size[slot, 2]
         if self.params.obstacle_present[slot]:
             return self._free_qpos(self._start_obstacles[slot], height)
-        # An absent slot's geoms sit PARK_HEIGHT above its body: lowering the body by as much
+        # An absent slot's geoms sit park_height(slot) above its body: lowering the body by as much
         # rests them on the floor plane, still, far off the table.
-        park = np.array([1.0 + slot, 1.0, height / 2 - model_lib.PARK_HEIGHT])
+        park = np.array([1.0 + slot, 1.0, height / 2 - model_lib.park_height(slot)])
         return np.concatenate([park, [1.0, 0.0, 0.0, 0.0]])
 
     def set_goal(self, goal) -> None:
@@ -288,16 +325,22 @@ class MujocoStrikeEnv:
         return kinds, poses, sizes
 
     def heightmap(self, kinds, poses, sizes) -> np.ndarray:
-        if self.config.heightmap_resolution != 224:
-            raise ValueError("the plain-MuJoCo environment renders 224 x 224 height maps only")
-        hmap = _render_heightmap(kinds, poses, sizes, np.ones(len(kinds), bool))
+        hmap = _render_heightmap_jit(
+            kinds,
+            poses,
+            sizes,
+            np.ones(len(kinds), bool),
+            resolution=self.config.heightmap_resolution,
+            half_extent=TABLE_HALF_EXTENT,
+        )
         return np.asarray(hmap)[..., None]
 
     # --------------------------------------------------------------------------- strike
     def _smooth(self, held, path):
         """Twice a moving average of ``smoothing_substeps`` over the set points, ``held`` before:
         the servos then see bounded accelerations instead of velocity steps, which would leave
-        the arm ringing when the stroke starts. Needs ``path`` to end with that many held rows."""
+        the arm ringing when the stroke starts. The result ends on ``path``'s last row only if
+        ``path`` ends with at least 2 (window - 1) equal rows."""
         window = self.smoothing_substeps
         if window <= 1:
             return path
@@ -307,12 +350,24 @@ class MujocoStrikeEnv:
             padded = np.apply_along_axis(lambda c: np.convolve(c, kernel, "full")[: len(c)], 0, padded)
         return padded[2 * window :]
 
-    def plan_motion(self, action: int):
-        """The arm's joint set points for one strike, one row per substep, or None if unreachable.
+    def _blocking_obstacle(self, tip) -> int | None:
+        """Index of a present obstacle the tip would come down on at ``tip`` [3], or None."""
+        _, poses = self.object_poses()
+        present = np.asarray(self.params.obstacle_present)
+        kinds = np.asarray(self.params.obstacle_kind)[present]
+        blocked = strike_lib.tip_start_blocked(
+            jnp.asarray(tip, jnp.float32),
+            jnp.asarray(kinds == model_lib.KIND_CYLINDER),
+            jnp.asarray(poses, jnp.float32),
+            jnp.asarray(np.asarray(self.params.obstacle_size)[present], jnp.float32),
+            jnp.ones(len(poses), bool),
+            self.config.strike,
+        )
+        hits = np.flatnonzero(np.asarray(blocked))
+        return int(hits[0]) if hits.size else None
 
-        Returns ``(joint path [T, 6], plan, tip position at the end)``; the path runs transfer,
-        dwell, stroke, withdrawal and settle, so T is the strike's substep count.
-        """
+    def plan_motion(self, action: int) -> ArmMotion:
+        """The arm's joint set points for one strike, one row per substep (see :class:`ArmMotion`)."""
         cfg = self.config.strike
         target, _ = self.object_poses()
         plan, pre_strike = _decode_strike_jit(
@@ -324,25 +379,38 @@ class MujocoStrikeEnv:
         )
         plan = jax.tree.map(np.asarray, plan)
         if not plan.reachable:
-            return None, plan, None
-        approach = strike_lib.transfer_path(self._tip_command, np.asarray(pre_strike), cfg, self.max_step)
+            return ArmMotion("unreachable", plan)
+        pre_strike = np.asarray(pre_strike, float)
+        blocking = self._blocking_obstacle(pre_strike)
+        if blocking is not None:
+            return ArmMotion("blocked", plan, blocking_obstacle=blocking)
+        approach = strike_lib.transfer_path(self._tip_command, pre_strike, cfg, self.max_step)
         stroke_end = plan.tip_path[-1].astype(float)
         raised = np.array([stroke_end[0], stroke_end[1], cfg.safe_height])
         withdrawal = strike_lib.transfer_path(stroke_end, raised, cfg, self.max_step)
-        withdrawal_tip = withdrawal[-1]
         q_moves, reachable = tip_ik(np.concatenate([approach, withdrawal]))
         if not reachable:
-            return None, plan, None
+            return ArmMotion("unreachable", plan)
         q_approach, q_withdrawal = q_moves[: len(approach)], q_moves[len(approach) :]
-        stroke = plan.joint_path.astype(float)
         # The closed-form IK wraps angles to [-pi, pi); the servos need a continuous path.
-        start = self._q_command
-        q_approach = _unwrap_from(start, q_approach)
-        stroke = _unwrap_from(q_approach[-1], stroke)
+        q_approach = _unwrap_from(self._q_command, q_approach)
+        stroke = _unwrap_from(q_approach[-1], plan.joint_path.astype(float))
         q_withdrawal = _unwrap_from(stroke[-1], q_withdrawal)
-        approach = self._smooth(start, np.concatenate([q_approach, _hold(q_approach, self.dwell_substeps)]))
-        withdrawal = self._smooth(stroke[-1], np.concatenate([q_withdrawal, _hold(q_withdrawal, self.settle_substeps)]))
-        return np.concatenate([approach, stroke, withdrawal]), plan, withdrawal_tip
+        lead_in = self._smooth(
+            self._q_command, np.concatenate([q_approach, _hold(q_approach, self.dwell_substeps)])
+        )
+        # As in MJX the tip holds still at the end of the stroke while the objects settle.
+        settle = _hold(stroke, self.settle_substeps)
+        lead_out = self._smooth(
+            stroke[-1], np.concatenate([q_withdrawal, _hold(q_withdrawal, 2 * self.smoothing_substeps)])
+        )
+        return ArmMotion(
+            "executed",
+            plan,
+            joint_path=np.concatenate([lead_in, stroke, settle, lead_out]),
+            end_tip=withdrawal[-1],
+            stroke_start=len(lead_in),
+        )
 
     def step(self, action: int) -> StrikeOutcome:
         """Execute strike ``action`` (0..15) and return what it did."""
@@ -351,34 +419,30 @@ class MujocoStrikeEnv:
             raise ValueError(f"action must be in [0, {strike_lib.NUM_ACTIONS}), got {action}")
         idx = self.index
         before_target, before_obstacles = self.object_poses()
-        path, _, end_tip = self.plan_motion(action)
+        motion = self.plan_motion(action)
         target_path = [before_target[:2].copy()]
-        travel = np.zeros(len(before_obstacles))
-        if path is not None:
+        if motion.status == "executed":
+            path = motion.joint_path
             velocity = np.diff(np.concatenate([self._q_command[None], path]), axis=0) / self.timestep
             controls = path + self._velocity_lead * velocity
-            obstacle_adr = self._object_qpos[1:]
             qpos = self.data.qpos
-            previous = np.array([qpos[a : a + 2] for a in obstacle_adr]).reshape(-1, 2)
             for ctrl in controls:
                 self.data.ctrl[self._actuator_ids] = ctrl
                 mujoco.mj_step(self.model, self.data)
                 self._substep_count += 1
-                current = np.array([qpos[a : a + 2] for a in obstacle_adr]).reshape(-1, 2)
-                travel += np.linalg.norm(current - previous, axis=1)
-                previous = current
                 target_path.append(qpos[idx.target_qpos : idx.target_qpos + 2].copy())
                 if self.frame_hook is not None and self._substep_count % self.frame_every == 0:
                     self.frame_hook(self.model, self.data)
             self._q_command = path[-1]
-            self._tip_command = end_tip
+            self._tip_command = motion.end_tip
         self.strikes += 1
-        return self._outcome(action, path is not None, before_target, np.array(target_path), travel)
+        return self._outcome(action, motion, before_target, before_obstacles, np.array(target_path))
 
-    def _outcome(self, action, reachable, before_target, target_path, travel) -> StrikeOutcome:
+    def _outcome(self, action, motion, before_target, before_obstacles, target_path) -> StrikeOutcome:
         """Reward, success and out-of-bounds exactly as ``StrikeEnv.step_one`` computes them."""
         cfg = self.config
         target, obstacles = self.object_poses()
+        displacement = np.linalg.norm(obstacles[:, :2] - before_obstacles[:, :2], axis=1)
         distance_before = float(np.linalg.norm(before_target[:2] - self.goal[:2]))
         distance = float(np.linalg.norm(target[:2] - self.goal[:2]))
         target_z = self.data.qpos[self.index.target_qpos + 2]
@@ -388,10 +452,11 @@ class MujocoStrikeEnv:
         reward += cfg.goal_reward if success else 0.0
         reward -= cfg.out_of_bounds_penalty if out_of_bounds else 0.0
         if cfg.task == "global":
-            reward -= cfg.collision_penalty_scale * float(travel.sum())
+            reward -= cfg.collision_penalty_scale * float(displacement.sum())
         return StrikeOutcome(
             action=action,
-            reachable=reachable,
+            status=motion.status,
+            blocking_obstacle=motion.blocking_obstacle,
             reward=float(reward),
             success=success,
             out_of_bounds=out_of_bounds,
@@ -399,6 +464,6 @@ class MujocoStrikeEnv:
             target_pose=target,
             obstacle_poses=obstacles,
             target_path=target_path,
-            obstacle_travel=travel,
+            obstacle_displacement=displacement,
             substeps=len(target_path) - 1,
         )

@@ -1,7 +1,7 @@
 """Policies for evaluation: callables from one environment's observation to one strike (0..15).
 
-* :func:`load_policy` reads a trained checkpoint (``mjx_strike.checkpoint``) and acts greedily on
-  its Q-network (``mjx_strike.networks``).
+* :func:`load_policy` reads a trained policy file (``checkpoint.save_policy``) and acts greedily
+  on its Q-network (``mjx_strike.networks``).
 * :func:`scripted_lowlevel_policy` strikes straight at the goal; it is a baseline for tests and
   for running the A* framework without a trained striker, never a stand-in for one.
 
@@ -19,12 +19,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_strike import networks
+from mjx_strike import checkpoint, networks
 from mjx_strike.strike import NUM_ACTIONS
-
-
-class PolicyError(ValueError):
-    """A checkpoint that cannot be used as asked; the message names the file."""
 
 
 def scripted_lowlevel_policy(obs) -> int:
@@ -37,14 +33,13 @@ def scripted_lowlevel_policy(obs) -> int:
 class QPolicy:
     """Greedy policy of a Q-network: the strike with the highest Q-value.
 
-    ``variables`` are the network's {"params"} or {"params", "batch_stats"}; ``config`` is the
-    training configuration stored with them.
+    ``variables`` are the network's {"params"} or {"params", "batch_stats"}; ``source`` says where
+    they came from.
     """
 
-    def __init__(self, agent: str, variables: dict, config: dict | None = None, source: str = ""):
+    def __init__(self, agent: str, variables: dict, source: str = ""):
         self.agent = agent
         self.variables = variables
-        self.config = config or {}
         self.source = source
         network = networks.make_network(agent)
 
@@ -67,37 +62,12 @@ class QPolicy:
         return int(self._greedy(self.variables, self._batch(obs)))
 
 
-def _shapes(tree) -> dict:
-    leaves, _ = jax.tree_util.tree_flatten_with_path(tree)
-    return {jax.tree_util.keystr(path): np.shape(leaf) for path, leaf in leaves}
-
-
 def load_policy(checkpoint_path, agent: str) -> QPolicy:
-    """The greedy policy of the ``agent`` ("lowlevel" or "global") checkpoint at ``checkpoint_path``.
+    """The greedy policy of the ``agent`` ("lowlevel" or "global") policy file at
+    ``checkpoint_path`` (written by ``checkpoint.save_policy``).
 
-    Raises :class:`PolicyError`, naming the file, when it is missing or unreadable, holds another
-    agent's network, or holds parameters that do not fit the agent's network.
+    Raises ``checkpoint.CheckpointError``, naming the file, when it is missing or unreadable,
+    holds another agent's network, or holds parameters that do not fit the agent's network.
     """
-    from mjx_strike import checkpoint as checkpoint_lib
-
-    if agent not in networks.AGENTS:
-        raise ValueError(f"unknown agent {agent!r}; expected one of {networks.AGENTS}")
-    path = Path(checkpoint_path)
-    if not path.is_file():
-        raise PolicyError(f"checkpoint {path}: file not found")
-    try:
-        checkpoint = checkpoint_lib.load_checkpoint(path)
-    except Exception as error:  # any reader failure is reported as an unusable file
-        raise PolicyError(f"checkpoint {path}: cannot be read: {error}") from error
-    stored_agent = checkpoint.get("agent")
-    if stored_agent != agent:
-        raise PolicyError(
-            f"checkpoint {path}: holds a {stored_agent!r} policy, but the {agent!r} policy is needed here"
-        )
-    variables = {"params": checkpoint["params"]}
-    if checkpoint.get("batch_stats") is not None:
-        variables["batch_stats"] = checkpoint["batch_stats"]
-    expected = networks.init_network(agent, jax.random.PRNGKey(0))
-    if _shapes(variables) != _shapes(expected):
-        raise PolicyError(f"checkpoint {path}: its parameters do not fit the {agent!r} network")
-    return QPolicy(agent, variables, checkpoint.get("config"), source=str(path))
+    variables = checkpoint.load_policy_variables(Path(checkpoint_path), agent)
+    return QPolicy(agent, variables, source=str(checkpoint_path))

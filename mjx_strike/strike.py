@@ -173,3 +173,22 @@ def transfer_path(start_tip, end_tip, config: StrikeConfig, max_step: float):
         n = max(1, int(np.ceil(np.linalg.norm(b - a) / max_step)))
         points.append(a + (b - a) * (np.arange(1, n + 1) / n)[:, None])
     return np.concatenate(points)
+
+
+def tip_start_blocked(tip, obstacle_is_cylinder, obstacle_poses, obstacle_sizes, obstacle_present, config: StrikeConfig):
+    """Per obstacle [M]: whether the tip, coming down onto ``tip`` [3], would land on it.
+
+    The arm reaches the pre-strike point from above, so a point over an obstacle's footprint
+    (grown by the tip's radius) and below its top cannot be reached without pushing it down:
+    such strikes are not executed. Sizes are full extents; cylinders are [radius, radius, height].
+    """
+    offset = tip[:2] - obstacle_poses[:, :2]
+    c, s = jnp.cos(obstacle_poses[:, 2]), jnp.sin(obstacle_poses[:, 2])
+    u = c * offset[:, 0] + s * offset[:, 1]
+    v = -s * offset[:, 0] + c * offset[:, 1]
+    reach = config.tip_radius
+    over_box = (jnp.abs(u) <= obstacle_sizes[:, 0] / 2 + reach) & (jnp.abs(v) <= obstacle_sizes[:, 1] / 2 + reach)
+    over_cylinder = jnp.hypot(u, v) <= obstacle_sizes[:, 0] + reach
+    over = jnp.where(obstacle_is_cylinder, over_cylinder, over_box)
+    below_top = tip[2] - reach < obstacle_sizes[:, 2]
+    return over & below_top & obstacle_present

@@ -15,7 +15,7 @@
 -->
 <mujoco model="ur5_table">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.005" integrator="implicitfast" iterations="4" ls_iterations="4"
+  <option timestep="0.005" integrator="implicitfast" iterations="20" ls_iterations="10"
           cone="pyramidal">
     <flag warmstart="enable"/>
   </option>
@@ -89,7 +89,8 @@
                           rgba="0.25 0.25 0.25 1"/>
                     <!-- The striking part: a sphere at the closed fingertips. -->
                     <geom name="tip_geom" type="sphere" pos="0 0 0.15" size="0.01" contype="1"
-                          conaffinity="0" condim="3" friction="0.3 0.005 0.0001" rgba="0.9 0.3 0.1 1"/>
+                          conaffinity="0" condim="3" priority="1" friction="0.3 0.005 0.0001"
+                          rgba="0.9 0.3 0.1 1"/>
                     <site name="tip" pos="0 0 0.15" size="0.004"/>
                   </body>
                 </body>

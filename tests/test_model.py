@@ -90,6 +90,6 @@ def test_mjx_parameters_equal_a_model_compiled_with_them():
     )
     assert float(applied.geom_friction[index.target_geom, 0]) == pytest.approx(0.8)
     # The slot's box is parked, its cylinder in place; the other slot the other way round.
-    assert float(applied.geom_pos[index.obstacle_box_geoms[0], 2]) == model_lib.PARK_HEIGHT
+    assert float(applied.geom_pos[index.obstacle_box_geoms[0], 2]) == model_lib.park_height(0)
     assert float(applied.geom_pos[index.obstacle_cylinder_geoms[0], 2]) == 0.0
-    assert float(applied.geom_pos[index.obstacle_cylinder_geoms[1], 2]) == model_lib.PARK_HEIGHT
+    assert float(applied.geom_pos[index.obstacle_cylinder_geoms[1], 2]) == model_lib.park_height(1)

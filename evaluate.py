@@ -1,0 +1,226 @@
+"""Evaluate A* + low-level RL and global RL in plain MuJoCo with the full UR5 arm (Table I).
+
+    python evaluate.py --scenes 12                      # the shipped scenes, shipped checkpoints
+    python evaluate.py --scene-file my_scenes.json --json runs/mine/results.json
+    python evaluate.py --random 20 --seed 3 --save-scenes runs/random20.json
+    python evaluate.py --scenes 2 --policy scripted     # A* with a scripted striker, no checkpoint
+
+Prints Table I beside the paper's numbers and further metrics, writes the results as JSON and a
+PNG grid of top-down figures next to it (same name, .png), and with ``--video [SCENE]`` renders
+that scene's episodes (default: the first scene) where an OpenGL backend exists. Bad input (an
+invalid scene file, a missing or wrong checkpoint) ends with a one-line message and exit code 2,
+and writes nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent
+# As in mjx_strike.evaluation, which is imported only once the OpenGL backend is chosen.
+FRAMEWORKS = ("astar_lowlevel", "global_rl")
+DEFAULT_CHECKPOINTS = {
+    "astar_lowlevel": REPO / "checkpoints" / "lowlevel.msgpack",
+    "global_rl": REPO / "checkpoints" / "global.msgpack",
+}
+DEFAULT_JSON = REPO / "runs" / "evaluation" / "results.json"
+GL_BACKENDS = ("egl", "osmesa", "glfw")
+_GL_PROBE = (
+    "import mujoco; m = mujoco.MjModel.from_xml_string('<mujoco/>'); r = mujoco.Renderer(m, 8, 8);"
+    " r.update_scene(mujoco.MjData(m)); r.render(); r.close()"
+)
+
+
+class BadInput(Exception):
+    """Input the evaluation refuses; the message says what and where."""
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    source = parser.add_mutually_exclusive_group()
+    source.add_argument(
+        "--scenes", type=int, metavar="N", default=None, help="the first N shipped scenes (default 12)"
+    )
+    source.add_argument("--scene-file", type=Path, metavar="F", help="a scene file of your own")
+    source.add_argument("--random", type=int, metavar="N", help="N generated scenes (see --seed)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of --random (default 0)")
+    parser.add_argument("--save-scenes", type=Path, metavar="F", help="also write the scenes evaluated to F")
+    parser.add_argument("--frameworks", nargs="+", choices=FRAMEWORKS, default=list(FRAMEWORKS))
+    parser.add_argument("--lowlevel-checkpoint", type=Path, default=DEFAULT_CHECKPOINTS["astar_lowlevel"])
+    parser.add_argument("--global-checkpoint", type=Path, default=DEFAULT_CHECKPOINTS["global_rl"])
+    parser.add_argument(
+        "--policy",
+        choices=("checkpoint", "scripted"),
+        default="checkpoint",
+        help="'scripted' replaces the low-level checkpoint by a striker aimed straight at each "
+        "waypoint; global RL, which has no such stand-in, is then skipped",
+    )
+    parser.add_argument(
+        "--collision-weight",
+        type=float,
+        default=1.0,
+        help="weight of the planner's collision cost against path length (default 1, the paper's)",
+    )
+    parser.add_argument(
+        "--json",
+        type=Path,
+        default=DEFAULT_JSON,
+        help=f"results file (default {DEFAULT_JSON.relative_to(REPO)})",
+    )
+    parser.add_argument(
+        "--video",
+        nargs="?",
+        const="",
+        metavar="SCENE",
+        help="render SCENE's episodes (default: the first scene)",
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return parser.parse_args(argv)
+
+
+def choose_gl_backend() -> tuple[str | None, list[str]]:
+    """The first OpenGL backend MuJoCo can render with (MUJOCO_GL if set, else the first of
+    GL_BACKENDS that works), set as MUJOCO_GL, or None; and the backends tried.
+
+    MuJoCo reads MUJOCO_GL once, when it is imported, and a backend that fails may abort the
+    process, so each is tried in a fresh process before this one imports MuJoCo.
+    """
+    candidates = [os.environ["MUJOCO_GL"]] if os.environ.get("MUJOCO_GL") else list(GL_BACKENDS)
+    for backend in candidates:
+        try:
+            probe = subprocess.run(
+                [sys.executable, "-c", _GL_PROBE],
+                env={**os.environ, "MUJOCO_GL": backend},
+                capture_output=True,
+                timeout=120,
+            )
+        except subprocess.TimeoutExpired:
+            continue
+        if probe.returncode == 0:
+            os.environ["MUJOCO_GL"] = backend
+            return backend, candidates
+    return None, candidates
+
+
+def load_scenes(args):
+    from mjx_strike import evaluation, scene as scene_lib
+
+    if args.scene_file is not None:
+        try:
+            return scene_lib.load_scenes(args.scene_file)
+        except OSError as error:
+            raise BadInput(
+                f"scene file {args.scene_file}: cannot be read: {error.strerror or error}"
+            ) from error
+    if args.random is not None:
+        if args.random < 1:
+            raise BadInput(f"--random needs at least 1 scene, got {args.random}")
+        return evaluation.make_scenes(args.random, args.seed)
+    count = 12 if args.scenes is None else args.scenes
+    shipped = scene_lib.load_scenes(evaluation.SCENES_PATH)
+    if not 1 <= count <= len(shipped):
+        name = evaluation.SCENES_PATH.name
+        raise BadInput(f"--scenes must be between 1 and {len(shipped)} (the scenes in {name}), got {count}")
+    return shipped[:count]
+
+
+def load_policies(args) -> tuple[dict, list[str]]:
+    from mjx_strike import evaluation, policies
+    from mjx_strike.checkpoint import CheckpointError
+
+    chosen, notes = {}, []
+    checkpoints = {"astar_lowlevel": args.lowlevel_checkpoint, "global_rl": args.global_checkpoint}
+    for framework in (f for f in FRAMEWORKS if f in args.frameworks):
+        if args.policy == "scripted":
+            if framework == "astar_lowlevel":
+                chosen[framework] = policies.scripted_lowlevel_policy
+                notes.append(
+                    "A* + low-level RL runs with the scripted striker (--policy scripted), not a trained one"
+                )
+            else:
+                notes.append("global RL skipped: it has no scripted stand-in (--policy scripted)")
+            continue
+        try:
+            chosen[framework] = policies.load_policy(
+                checkpoints[framework], evaluation.FRAMEWORK_AGENTS[framework]
+            )
+        except CheckpointError as error:
+            hint = ""
+            if not Path(checkpoints[framework]).is_file():
+                option = "--lowlevel-checkpoint" if framework == "astar_lowlevel" else "--global-checkpoint"
+                hint = f" (train one with train.py or pass {option}; --policy scripted runs A* without one)"
+            raise BadInput(f"checkpoint {error}{hint}") from error
+    if not chosen:
+        raise BadInput("nothing to run: " + "; ".join(notes))
+    return chosen, notes
+
+
+def run(args) -> int:
+    video_backend, tried = choose_gl_backend() if args.video is not None else (None, [])
+    from mjx_strike import evaluation
+    from mjx_strike.scene import SceneError
+
+    try:
+        if not args.collision_weight >= 0:
+            raise BadInput(f"--collision-weight must be >= 0, got {args.collision_weight}")
+        scenes = load_scenes(args)
+        evaluation.check_scenes(scenes)
+        chosen, notes = load_policies(args)
+        video_scene = None
+        if args.video is not None:
+            names = [scene.name for scene in scenes]
+            video_scene = args.video or names[0]
+            if video_scene not in names:
+                raise BadInput(f"--video: no scene named {video_scene!r} (scenes: {', '.join(names)})")
+    except (SceneError, BadInput) as error:
+        print(f"evaluate.py: error: {error}", file=sys.stderr)
+        return 2
+
+    recorders = {}
+    if video_scene is not None:
+        if video_backend is None:
+            tried_text = ", ".join(f"MUJOCO_GL={backend}" for backend in tried)
+            notes.append(f"--video: no OpenGL backend works here (tried {tried_text}); no video written")
+        else:
+            recorders = {(video_scene, framework): evaluation.VideoRecorder() for framework in chosen}
+    for note in notes:
+        print(f"note: {note}")
+
+    config = evaluation.EvaluationConfig(planner_collision_weight=args.collision_weight)
+    results = evaluation.evaluate(
+        scenes, chosen, config, progress=not args.no_progress, frame_hooks=recorders
+    )
+    results["notes"] = notes
+    print()
+    print(evaluation.format_table(results))
+
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    grid = args.json.with_suffix(".png")
+    evaluation.write_json(args.json, results)
+    evaluation.draw_grid(grid, scenes, results)
+    written = [args.json, grid]
+    for (name, framework), recorder in recorders.items():
+        written.append(recorder.save(args.json.parent / f"{args.json.stem}_{name}_{framework}.mp4"))
+    if args.save_scenes is not None:
+        from mjx_strike.scene import save_scenes
+
+        args.save_scenes.parent.mkdir(parents=True, exist_ok=True)
+        save_scenes(args.save_scenes, scenes)
+        written.append(args.save_scenes)
+    print(
+        f"\nevaluated {len(scenes)} scenes in {results['wall_clock_s']:.1f} s; wrote "
+        + ", ".join(map(str, written))
+    )
+    return 0
+
+
+def main(argv=None) -> int:
+    return run(parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

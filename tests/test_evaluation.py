@@ -1,0 +1,394 @@
+"""Evaluation: shipped and generated scenes, episodes, policies, evaluate.py end to end, bad input."""
+
+import copy
+import importlib.util
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+from PIL import Image
+
+from mjx_strike import checkpoint, evaluation, metrics, networks, policies
+from mjx_strike.scene import load_scenes
+
+REPO = Path(__file__).resolve().parent.parent
+_spec = importlib.util.spec_from_file_location("evaluate_cli", REPO / "evaluate.py")
+evaluate_cli = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(evaluate_cli)
+
+VALID_SCENE = {
+    "name": "a",
+    "target": {"size": [0.10, 0.09, 0.03], "pose": [-0.15, -0.15, 0.0]},
+    "goal": [0.15, 0.15, 0.0],
+    "obstacles": [
+        {"shape": "cube", "size": [0.05, 0.05, 0.04], "pose": [0.0, 0.0, 0.3]},
+        {"shape": "cylinder", "size": [0.025, 0.04], "pose": [0.1, -0.05, 0.0]},
+    ],
+}
+
+
+def random_variables(agent, seed=1):
+    """Variables of the agent's network drawn directly (running the CNN's initialiser on a CPU
+    costs seconds): small normal weights, BatchNorm statistics of a unit normal."""
+    rng = np.random.default_rng(seed)
+    template = jax.eval_shape(lambda key: networks.init_network(agent, key), jax.random.PRNGKey(0))
+
+    def draw(path, leaf):
+        name = jax.tree_util.keystr(path)
+        if "'var'" in name or "'scale'" in name:
+            return np.ones(leaf.shape, leaf.dtype)
+        if "'mean'" in name:
+            return np.zeros(leaf.shape, leaf.dtype)
+        return rng.normal(0.0, 0.05, leaf.shape).astype(leaf.dtype)
+
+    return jax.tree_util.tree_map_with_path(draw, template)
+
+
+@pytest.fixture(scope="module")
+def policy_files(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("policies")
+    paths = {}
+    for agent in networks.AGENTS:
+        paths[agent] = folder / f"{agent}.msgpack"
+        checkpoint.save_policy(paths[agent], agent, random_variables(agent), {})
+    return paths
+
+
+def test_shipped_scenes_block_most_straight_paths():
+    scenes = load_scenes(evaluation.SCENES_PATH)
+    assert [s.name for s in scenes] == [f"s{i:02d}" for i in range(1, 13)]
+    assert sum(evaluation.straight_path_blocked(s) for s in scenes) >= 9
+    assert {o.shape for s in scenes for o in s.obstacles} == {"cube", "cuboid", "cylinder"}
+    evaluation.check_scenes(scenes)
+    for scene in scenes:
+        plan = evaluation.plan_path(scene)
+        np.testing.assert_allclose(plan.waypoints[-1], scene.goal[:2])
+
+
+def test_make_scenes_is_reproducible_and_blocks_as_asked():
+    first, again = evaluation.make_scenes(4, seed=7), evaluation.make_scenes(4, seed=7)
+    assert first == again and [s.name for s in first] == ["r01", "r02", "r03", "r04"]
+    assert evaluation.make_scenes(4, seed=8) != first
+    assert all(
+        evaluation.straight_path_blocked(s) for s in evaluation.make_scenes(3, 1, blocked_fraction=1.0)
+    )
+    assert not any(
+        evaluation.straight_path_blocked(s) for s in evaluation.make_scenes(3, 1, blocked_fraction=0.0)
+    )
+
+
+def test_scripted_policy_aims_at_the_goal():
+    def action(goal_xy):
+        return policies.scripted_lowlevel_policy(np.array([0.0, 0.0, 1.0, goal_xy[0], goal_xy[1], 0.0]))
+
+    assert action((1.0, 0.0)) == 0 and action((0.0, 1.0)) == 4 and action((-1.0, -0.01)) == 8
+    assert action((1.0, -0.1)) == 0 and action((1.0, -1.0)) == 14
+    assert policies.scripted_lowlevel_policy({"vector": np.array([0, 0, 0, 0, -1, 0.0])}) == 12
+
+
+def test_loaded_policies_act_greedily_and_refuse_the_wrong_file(policy_files, tmp_path):
+    policy = policies.load_policy(policy_files["lowlevel"], "lowlevel")
+    obs = np.array([0.1, -0.05, 0.3, -0.1, 0.1, 0.0], np.float32)
+    variables = random_variables("lowlevel")
+    q_values, _ = networks.apply_q(networks.make_network("lowlevel"), variables, obs[None])
+    assert policy(obs) == int(np.argmax(q_values[0]))
+    with pytest.raises(checkpoint.CheckpointError, match=f"{policy_files['global']}.*'global' policy"):
+        policies.load_policy(policy_files["global"], "lowlevel")
+    missing = tmp_path / "none.msgpack"
+    with pytest.raises(checkpoint.CheckpointError, match=f"{missing}: no such file"):
+        policies.load_policy(missing, "global")
+
+
+def test_astar_episode_record():
+    scene = load_scenes(evaluation.SCENES_PATH)[0]
+    record = evaluation.run_astar_lowlevel(scene, policies.scripted_lowlevel_policy)
+    assert set(metrics.REQUIRED_KEYS) <= set(record)
+    assert record["name"] == scene.name and record["framework"] == "astar_lowlevel"
+    planned = np.array(record["planned_path"])
+    np.testing.assert_allclose(planned[0], scene.target_pose[:2], atol=1e-5)
+    np.testing.assert_allclose(planned[-1], scene.goal[:2], atol=1e-5)
+    assert record["success"] == (record["final_position_error"] < 0.05)
+    assert record["strikes"] == len(record["strike_log"]) > 0
+    assert len(record["executed_path"]) > record["strikes"]
+    assert record["planning_time_s"] > 0 and record["wall_clock_s"] > record["planning_time_s"]
+    assert len(record["obstacles_final"]) == len(scene.obstacles)
+    metrics.summarize([record])
+
+
+def test_evaluate_cli_end_to_end_on_two_scenes(policy_files, tmp_path, capsys):
+    results_path = tmp_path / "out" / "results.json"
+    code = evaluate_cli.main(
+        [
+            "--scenes",
+            "2",
+            "--lowlevel-checkpoint",
+            str(policy_files["lowlevel"]),
+            "--global-checkpoint",
+            str(policy_files["global"]),
+            "--json",
+            str(results_path),
+            "--no-progress",
+        ]
+    )
+    printed = capsys.readouterr().out
+    assert code == 0
+    assert "Table I" in printed and "A* + low-level RL" in printed and "Global RL" in printed
+    assert "62.5" in printed and "53.07" in printed and "6.06" in printed
+    results = json.loads(results_path.read_text())
+    for framework in ("astar_lowlevel", "global_rl"):
+        summary = results["frameworks"][framework]
+        assert 0.0 <= summary["success_rate"] <= 1.0
+        assert 0.0 <= summary["avg_apd"] < 1.0 and 0.0 <= summary["avg_aad"] <= 2 * math.pi
+        assert [r["name"] for r in summary["per_scene"]] == ["s01", "s02"]
+        assert summary["avg_apd"] == pytest.approx(np.mean([r["apd"] for r in summary["per_scene"]]))
+    with Image.open(results_path.with_suffix(".png")) as image:
+        assert image.format == "PNG" and image.width > 1000 and image.height > 250
+    assert sorted(p.name for p in results_path.parent.iterdir()) == ["results.json", "results.png"]
+
+
+def test_scripted_run_skips_global_rl_with_a_note(tmp_path, capsys):
+    results_path = tmp_path / "results.json"
+    code = evaluate_cli.main(
+        ["--scenes", "1", "--policy", "scripted", "--json", str(results_path), "--no-progress"]
+    )
+    printed = capsys.readouterr().out
+    assert code == 0 and "global RL skipped" in printed
+    results = json.loads(results_path.read_text())
+    assert list(results["frameworks"]) == ["astar_lowlevel"]
+    assert any("scripted" in note for note in results["notes"])
+
+
+def test_random_scenes_are_generated_and_saved(tmp_path, capsys):
+    results_path, scenes_path = tmp_path / "results.json", tmp_path / "random.json"
+    arguments = ["--random", "2", "--seed", "3", "--policy", "scripted", "--no-progress"]
+    code = evaluate_cli.main(arguments + ["--json", str(results_path), "--save-scenes", str(scenes_path)])
+    capsys.readouterr()
+    assert code == 0
+    assert load_scenes(scenes_path) == evaluation.make_scenes(2, 3)
+    names = [
+        r["name"] for r in json.loads(results_path.read_text())["frameworks"]["astar_lowlevel"]["per_scene"]
+    ]
+    assert names == ["r01", "r02"]
+
+
+def test_video_is_rendered_where_opengl_works(tmp_path):
+    # A fresh process: MuJoCo picks its OpenGL backend when first imported.
+    scene = dict(VALID_SCENE, goal=[-0.08, -0.15, 0.0])  # one or two strikes away
+    scene_file = _scene_file(tmp_path, {"scenes": [scene]})
+    results_path = tmp_path / "results.json"
+    environment = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+    arguments = ["--scene-file", str(scene_file), "--policy", "scripted", "--video", "--no-progress"]
+    finished = subprocess.run(
+        [sys.executable, str(REPO / "evaluate.py"), *arguments, "--json", str(results_path)],
+        capture_output=True,
+        text=True,
+        env=environment,
+        timeout=300,
+    )
+    assert finished.returncode == 0, finished.stderr
+    videos = list(tmp_path.glob("results_a_astar_lowlevel.*"))
+    if "no OpenGL backend works here" in finished.stdout:
+        assert videos == []
+    else:
+        assert len(videos) == 1 and videos[0].suffix in (".mp4", ".gif") and videos[0].stat().st_size > 0
+
+
+def test_video_without_opengl_says_so_and_still_evaluates(tmp_path, capsys, monkeypatch):
+    # This process imported MuJoCo long ago, so no backend could be switched on here anyway.
+    monkeypatch.setattr(evaluate_cli, "choose_gl_backend", lambda: (None, list(evaluate_cli.GL_BACKENDS)))
+    results_path = tmp_path / "results.json"
+    code = evaluate_cli.main(
+        ["--scenes", "1", "--policy", "scripted", "--json", str(results_path), "--no-progress", "--video"]
+    )
+    printed = capsys.readouterr().out
+    assert code == 0 and results_path.is_file()
+    assert (
+        "--video: no OpenGL backend works here (tried MUJOCO_GL=egl, MUJOCO_GL=osmesa, MUJOCO_GL=glfw)"
+        in printed
+    )
+
+
+def test_video_recorder_writes_a_gif_without_ffmpeg(tmp_path, monkeypatch):
+    monkeypatch.setattr(evaluation.shutil, "which", lambda name: None)
+    recorder = evaluation.VideoRecorder(width=32, height=24)
+    recorder.frames = [np.full((24, 32, 3), value, np.uint8) for value in (0, 120, 250)]
+    written = recorder.save(tmp_path / "clip.mp4")
+    assert written == tmp_path / "clip.gif"
+    with Image.open(written) as image:
+        assert image.n_frames == 3
+
+
+def _scene_file(tmp_path, content) -> Path:
+    path = tmp_path / "scenes.json"
+    path.write_text(content if isinstance(content, str) else json.dumps(content))
+    return path
+
+
+def _mutated(change):
+    scene = copy.deepcopy(VALID_SCENE)
+    change(scene)
+    return {"scenes": [scene]}
+
+
+BAD_SCENE_FILES = {
+    "truncated": (json.dumps({"scenes": [VALID_SCENE]})[:120], "not a valid JSON scene file"),
+    "not an object": ([VALID_SCENE], "expected an object"),
+    "unknown top-level field": ({"scenes": [VALID_SCENE], "extra": 1}, "extra: unknown field"),
+    "no scenes field": ({}, "scenes: missing field"),
+    "scenes not a list": ({"scenes": {"a": 1}}, "expected a list of scene objects"),
+    "scene not an object": ({"scenes": [3]}, "scenes[0]"),
+    "unknown scene field": (_mutated(lambda s: s.update(colour="red")), "scene 'a': colour: unknown field"),
+    "missing goal": (_mutated(lambda s: s.pop("goal")), "scene 'a': goal: missing field"),
+    "missing target size": (_mutated(lambda s: s["target"].pop("size")), "target.size: missing field"),
+    "unknown obstacle field": (
+        _mutated(lambda s: s["obstacles"][0].update(colour=1)),
+        "obstacles[0].colour: unknown field",
+    ),
+    "missing obstacle pose": (
+        _mutated(lambda s: s["obstacles"][1].pop("pose")),
+        "obstacles[1].pose: missing field",
+    ),
+    "obstacles not a list": (_mutated(lambda s: s.update(obstacles=5)), "obstacles: expected a list"),
+    "empty name": (_mutated(lambda s: s.update(name="")), "name: expected a non-empty string"),
+    "target too long": (
+        _mutated(lambda s: s["target"].update(size=[0.2, 0.09, 0.03])),
+        "target.size: length 0.2 is outside",
+    ),
+    "target size count": (
+        _mutated(lambda s: s["target"].update(size=[0.1, 0.09])),
+        "target.size: expected 3 numbers",
+    ),
+    "pose not a number": (
+        _mutated(lambda s: s["target"].update(pose=[0.0, "x", 0.0])),
+        "target.pose: y: expected a number",
+    ),
+    "not finite": (
+        '{"scenes": [' + json.dumps(VALID_SCENE).replace("0.15, 0.15, 0.0]", "NaN, 0.15, 0.0]") + "]}",
+        "goal: x: nan is not finite",
+    ),
+    "goal off the table": (
+        _mutated(lambda s: s.update(goal=[0.3, 0.0, 0.0])),
+        "goal: the target's footprint at the goal leaves the table",
+    ),
+    "goal on an obstacle": (
+        _mutated(lambda s: s.update(goal=[0.0, 0.0, 0.0])),
+        "goal: the target's footprint at the goal overlaps obstacles[0]",
+    ),
+    "target off the table": (
+        _mutated(lambda s: s["target"].update(pose=[0.24, 0.0, 0.0])),
+        "target.pose: footprint leaves the table",
+    ),
+    "overlapping objects": (
+        _mutated(lambda s: s["obstacles"][1].update(pose=[-0.12, -0.12, 0.0])),
+        "obstacles[1].pose: footprint overlaps target",
+    ),
+    "unknown shape": (
+        _mutated(lambda s: s["obstacles"][0].update(shape="sphere")),
+        "obstacles[0].shape: unknown shape",
+    ),
+    "cube not square": (
+        _mutated(lambda s: s["obstacles"][0].update(size=[0.05, 0.04, 0.04])),
+        "a cube needs length == breadth",
+    ),
+    "cylinder too wide": (
+        _mutated(lambda s: s["obstacles"][1].update(size=[0.2, 0.04])),
+        "obstacles[1].size: radius 0.2 is outside",
+    ),
+    "negative mass": (
+        _mutated(lambda s: s["obstacles"][0].update(mass=-1.0)),
+        "obstacles[0].mass: must be positive",
+    ),
+    "zero friction": (_mutated(lambda s: s.update(friction=0.0)), "friction: must be positive"),
+    "target mass text": (_mutated(lambda s: s.update(target_mass="heavy")), "target_mass: expected a number"),
+    "fractional seed": (_mutated(lambda s: s.update(seed=1.5)), "seed: expected an integer"),
+    "duplicate names": ({"scenes": [VALID_SCENE, VALID_SCENE]}, "name: duplicate of scenes[0]"),
+    "three obstacles": (
+        _mutated(
+            lambda s: s["obstacles"].append(
+                {"shape": "cube", "size": [0.04, 0.04, 0.04], "pose": [0.15, -0.15, 0.0]}
+            )
+        ),
+        "scene 'a': obstacles: 3 obstacles",
+    ),
+}
+
+
+def _assert_refused(code, capsys, results_path, *fragments):
+    message = capsys.readouterr().err.strip()
+    assert code == 2
+    assert message.startswith("evaluate.py: error:") and "\n" not in message
+    for fragment in fragments:
+        assert fragment in message
+    assert not results_path.exists() and not list(results_path.parent.glob("*.png"))
+
+
+@pytest.mark.parametrize("case", list(BAD_SCENE_FILES))
+def test_bad_scene_files_exit_2_naming_the_problem(case, tmp_path, capsys):
+    content, fragment = BAD_SCENE_FILES[case]
+    path = _scene_file(tmp_path, content)
+    results_path = tmp_path / "results.json"
+    code = evaluate_cli.main(["--scene-file", str(path), "--policy", "scripted", "--json", str(results_path)])
+    expected = [fragment] if case == "three obstacles" else [str(path), fragment]
+    _assert_refused(code, capsys, results_path, *expected)
+
+
+def test_missing_scene_file_exits_2(tmp_path, capsys):
+    results_path = tmp_path / "results.json"
+    missing = tmp_path / "nowhere.json"
+    code = evaluate_cli.main(
+        ["--scene-file", str(missing), "--policy", "scripted", "--json", str(results_path)]
+    )
+    _assert_refused(code, capsys, results_path, str(missing), "cannot be read")
+
+
+def test_missing_and_wrong_checkpoints_exit_2(policy_files, tmp_path, capsys):
+    results_path = tmp_path / "results.json"
+    missing = tmp_path / "absent.msgpack"
+    code = evaluate_cli.main(
+        ["--scenes", "1", "--lowlevel-checkpoint", str(missing), "--json", str(results_path)]
+    )
+    _assert_refused(code, capsys, results_path, str(missing), "no such file", "--lowlevel-checkpoint")
+    code = evaluate_cli.main(
+        [
+            "--scenes",
+            "1",
+            "--lowlevel-checkpoint",
+            str(policy_files["global"]),
+            "--global-checkpoint",
+            str(policy_files["global"]),
+            "--json",
+            str(results_path),
+        ]
+    )
+    _assert_refused(
+        code, capsys, results_path, str(policy_files["global"]), "'global' policy, expected 'lowlevel'"
+    )
+
+
+def test_other_bad_arguments_exit_2(tmp_path, capsys):
+    results_path = tmp_path / "results.json"
+    code = evaluate_cli.main(["--scenes", "13", "--policy", "scripted", "--json", str(results_path)])
+    _assert_refused(code, capsys, results_path, "--scenes must be between 1 and 12")
+    code = evaluate_cli.main(
+        ["--scenes", "2", "--policy", "scripted", "--video", "s09", "--json", str(results_path)]
+    )
+    _assert_refused(code, capsys, results_path, "no scene named 's09'")
+    code = evaluate_cli.main(
+        ["--frameworks", "global_rl", "--policy", "scripted", "--json", str(results_path)]
+    )
+    _assert_refused(code, capsys, results_path, "nothing to run")
+
+
+def test_results_are_written_whole_or_not_at_all(tmp_path):
+    path = tmp_path / "results.json"
+    with pytest.raises(TypeError):
+        evaluation.write_json(path, {"frameworks": {"bad": object()}})
+    assert list(tmp_path.iterdir()) == []
+    evaluation.write_json(path, {"frameworks": {}})
+    assert json.loads(path.read_text()) == {"frameworks": {}} and list(tmp_path.iterdir()) == [path]

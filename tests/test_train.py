@@ -1,0 +1,267 @@
+"""The jitted trainer and ``train.py`` on a tiny low-level configuration.
+
+Everything here shares one compiled chunk (``make_train`` is cached per config, and ``train.py``
+runs in-process): compiling MJX on a 2-core CPU costs tens of seconds per program.
+"""
+
+import dataclasses
+import importlib.util
+import os
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjx_strike import checkpoint as ckpt
+from mjx_strike import heightmap, replay, training_log
+from mjx_strike.dqn import DQNConfig, create_train_state
+from mjx_strike.networks import init_network
+from mjx_strike.train import ONE_SHOT_COMPILER_OPTIONS, TrainConfig, make_train
+
+TINY = TrainConfig(
+    agent="lowlevel",
+    num_envs=4,
+    total_strikes=24,  # 2 chunks of 3 iterations x 4 environments
+    strikes_per_iteration=1,
+    gradient_steps=2,
+    iterations_per_chunk=3,
+    buffer_size=64,
+    learning_starts=8,
+    eval_episodes=4,
+    max_strikes=3,
+    dqn=DQNConfig(batch_size=8, epsilon_decay_steps=16),
+)
+TINY_FLAGS = [
+    "--agent", "lowlevel", "--num-envs", "4", "--total-strikes", "24", "--gradient-steps", "2",
+    "--strikes-per-iteration", "1", "--chunk-iterations", "3", "--buffer-size", "64",
+    "--learning-starts", "8", "--eval-episodes", "4", "--max-strikes", "3", "--batch-size", "8",
+    "--epsilon-decay-strikes", "16", "--no-progress",
+]  # fmt: skip
+
+
+def load_cli():
+    spec = importlib.util.spec_from_file_location("train_cli", Path(__file__).resolve().parent.parent / "train.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def trainer():
+    return make_train(TINY)
+
+
+@pytest.fixture(scope="module")
+def trained(trainer):
+    """Two chunks from seed 0: (states after each chunk, metrics of each chunk)."""
+    state = trainer.init(jax.random.PRNGKey(0))
+    states, metrics = [state], []
+    for _ in range(TINY.num_chunks):
+        state, chunk_metrics = trainer.run_chunk(state)
+        states.append(state)
+        metrics.append(jax.device_get(chunk_metrics))
+    return states, metrics
+
+
+@pytest.fixture(scope="module")
+def cli():
+    return load_cli()
+
+
+def params_of(state):
+    return jax.device_get(state.learner.params)
+
+
+def assert_trees_equal(a, b):
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
+        np.testing.assert_array_equal(x, y)
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (dict(num_envs=0), "num_envs must be a positive integer"),
+        (dict(agent="upper"), "agent must be one of"),
+        (dict(buffer_size=3), "smaller than the 4 transitions"),
+        (dict(learning_starts=100), "learning would never start"),
+        (dict(iterations_per_chunk=2), "shorter than max_strikes 3"),
+        (dict(dqn=DQNConfig(discount=1.5)), "discount must be in [0, 1]"),
+        (dict(dqn=DQNConfig(tau=0.0)), "tau must be in (0, 1]"),
+    ],
+)
+def test_impossible_configs_are_refused(change, message):
+    with pytest.raises(ValueError) as error:
+        dataclasses.replace(TINY, **change).validate()
+    assert message in str(error.value)
+
+
+def test_config_round_trips_through_a_dict():
+    assert TrainConfig.from_dict(TINY.to_dict()) == TINY
+
+
+def test_chunks_count_strikes_updates_and_evaluation(trained):
+    states, metrics = trained
+    assert [int(m["strikes"]) for m in metrics] == [12, 24]
+    assert [int(s.buffer.size) for s in states] == [0, 12, 24]
+    # Learning starts once 8 strikes are in the buffer: iteration 2 of chunk 1, then every one.
+    assert [int(m["learning_iterations"]) for m in metrics] == [2, 3]
+    assert int(states[-1].learner.step) == 5 * TINY.gradient_steps
+    for m in metrics:
+        assert m["eval_finished"] == 1.0  # every evaluation episode ended inside its chunk
+        assert 1 <= m["eval_strikes"] <= TINY.max_strikes
+        assert np.isfinite(m["loss"]) and m["loss"] > 0
+    # Epsilon decays over 16 strikes: at the last iteration of chunk 1, 8 strikes had been taken.
+    np.testing.assert_allclose(metrics[0]["epsilon"], 1.0 + (8 / 16) * (0.05 - 1.0), rtol=1e-6)
+    np.testing.assert_allclose(metrics[1]["epsilon"], 0.05, rtol=1e-6)
+    # The target network follows the online one softly.
+    learner = states[-1].learner
+    assert not np.allclose(learner.params["q_values"]["kernel"], learner.target_params["q_values"]["kernel"])
+
+
+def test_replay_keeps_the_true_next_observation(trained):
+    """Slot t * N + e holds environment e's strike t: a strike that ended its episode bootstraps
+    from where the target really went, not from the next episode's start."""
+    buffer = trained[0][-1].buffer
+    data = jax.tree.map(lambda x: x[: int(buffer.size)], jax.device_get(buffer.data))
+    n = TINY.num_envs
+    obs, next_obs = data["obs"].reshape(-1, n, 6), data["next_obs"].reshape(-1, n, 6)
+    ended = (data["terminal"] | data["truncated"] | ~data["valid"]).reshape(-1, n)
+    assert ended.any() and (~ended[:-1]).any()
+    assert not (data["terminal"] & data["truncated"]).any()
+    for t in range(obs.shape[0] - 1):
+        for e in range(n):
+            if ended[t, e]:
+                # Same episode: its goal, not the fresh episode's.
+                np.testing.assert_array_equal(next_obs[t, e, 3:], obs[t, e, 3:])
+                assert not np.array_equal(next_obs[t, e], obs[t + 1, e])
+            else:
+                np.testing.assert_array_equal(next_obs[t, e], obs[t + 1, e])
+    # Only the strike limit truncates: 3 strikes without reaching the goal or leaving the table.
+    assert data["truncated"].any()
+
+
+def test_same_seed_gives_the_same_training(trainer, trained):
+    state, _ = trainer.train(jax.random.PRNGKey(0))
+    assert_trees_equal(params_of(state), params_of(trained[0][-1]))
+    assert_trees_equal(jax.device_get(state.buffer), jax.device_get(trained[0][-1].buffer))
+
+
+def test_training_is_vmappable_over_seeds(trainer, trained):
+    keys = jnp.stack([jax.random.PRNGKey(0), jax.random.PRNGKey(1)])
+    compiled = jax.jit(jax.vmap(trainer.train_jit)).lower(keys).compile(ONE_SHOT_COMPILER_OPTIONS)
+    states, metrics = compiled(keys)
+    assert metrics["strikes"].tolist() == [[12, 24], [12, 24]]
+    assert metrics["eval_finished"].tolist() == [[1.0, 1.0], [1.0, 1.0]]
+    # Seed 0 under vmap starts as the seed-0 run: the same episodes and exploratory strikes (later
+    # strikes may part by rounding, since another program simulates them).
+    n = TINY.num_envs
+    reference = jax.device_get(trained[0][-1].buffer.data)
+    for name in ("obs", "action"):
+        np.testing.assert_array_equal(states.buffer.data[name][0, :n], reference[name][:n])
+    np.testing.assert_allclose(states.buffer.data["reward"][0, :n], reference["reward"][:n], rtol=1e-3, atol=1e-3)
+    seed0, seed1 = (jax.tree.map(lambda p: p[i], states.learner.params) for i in (0, 1))
+    assert not np.allclose(seed0["hidden_0"]["kernel"], seed1["hidden_0"]["kernel"])
+
+
+def test_global_agent_learns_from_rendered_maps():
+    """The global agent's buffer holds geometry; its batches are rendered into height maps."""
+    config = dataclasses.replace(TINY, agent="global", gradient_steps=3)
+    trainer = make_train(config)
+    n = 8
+    rng = np.random.default_rng(0)
+    poses = rng.uniform(-0.15, 0.15, (n, 3, 3)).astype(np.float32)
+    sizes = np.tile(np.float32([[0.1, 0.09, 0.03], [0.05, 0.05, 0.04], [0.025, 0.025, 0.06]]), (n, 1, 1))
+    kinds = np.tile(np.int32([heightmap.SHAPE_BOX, heightmap.SHAPE_BOX, heightmap.SHAPE_CYLINDER]), (n, 1))
+    obs = {
+        "vector": np.concatenate([poses[:, 0], rng.uniform(-0.2, 0.2, (n, 3))], -1).astype(np.float32),
+        "object_kinds": kinds,
+        "object_poses": poses,
+        "object_sizes": sizes,
+    }
+    network_obs = trainer.network_obs(obs)
+    expected = heightmap.render_heightmap(kinds[2], poses[2], sizes[2], np.ones(3, bool))
+    np.testing.assert_array_equal(network_obs["heightmap"][2, ..., 0], expected)
+    assert network_obs["heightmap"].shape == (n, 224, 224, 1) and float(expected.max()) == pytest.approx(0.06)
+
+    items = {
+        "obs": obs,
+        "action": rng.integers(0, 16, n).astype(np.int32),
+        "reward": rng.normal(size=n).astype(np.float32),
+        "next_obs": obs,
+        "terminal": np.arange(n) % 2 == 0,
+        "truncated": np.zeros(n, bool),
+        "valid": np.ones(n, bool),
+    }
+    buffer = replay.replay_init(jax.tree.map(lambda x: x[0], items), 16)
+    buffer = replay.replay_add_batch(buffer, items)
+    learner = create_train_state(init_network("global", jax.random.PRNGKey(0)), config.dqn)
+    new_learner, metrics = jax.jit(trainer.learn)(learner, buffer, jax.random.PRNGKey(1))
+    assert int(new_learner.step) == 3 and np.isfinite(float(metrics["loss"]))
+    before = learner.batch_stats["cnn1"]["batch_norm_0"]["mean"]
+    assert not np.allclose(new_learner.batch_stats["cnn1"]["batch_norm_0"]["mean"], before)
+
+
+def test_cli_refuses_impossible_settings_and_writes_nothing(cli, tmp_path, capsys):
+    out = tmp_path / "run"
+    assert cli.main([*TINY_FLAGS, "--num-envs", "0", "--out", str(out)]) == 2
+    assert "num_envs must be a positive integer" in capsys.readouterr().err
+    assert cli.main(["--agent", "upper", "--out", str(out)]) == 2
+    assert "invalid choice: 'upper'" in capsys.readouterr().err
+    assert cli.main([*TINY_FLAGS, "--out", str(out), "--resume"]) == 2
+    assert "no such file" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_cli_trains_is_interrupted_and_resumes(cli, trainer, trained, tmp_path, monkeypatch, capsys):
+    out = tmp_path / "run"
+    plot = training_log.plot_learning_curve
+
+    def interrupt_after_first_chunk(*args, **kwargs):
+        plot(*args, **kwargs)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(training_log, "plot_learning_curve", interrupt_after_first_chunk)
+    assert cli.main([*TINY_FLAGS, "--out", str(out)]) == 130
+    monkeypatch.undo()
+    assert "interrupted: checkpoint of 12 strikes" in capsys.readouterr().err
+    records = training_log.read_records(out / "metrics.jsonl")
+    assert [r["strikes"] for r in records] == [12]
+    assert records[0]["eval_policy_strikes"] == 0 and records[0]["compile_s"] >= 0
+
+    # Without --resume an existing run is not overwritten.
+    before = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
+    assert cli.main([*TINY_FLAGS, "--out", str(out)]) == 2
+    assert "pass --resume" in capsys.readouterr().err
+    # A checkpoint of the other agent or of other shapes is refused, and nothing is written.
+    assert cli.main(["--agent", "global", "--out", str(out), "--resume"]) == 2
+    assert "checkpoint of the 'lowlevel' agent, not of 'global'" in capsys.readouterr().err
+    assert cli.main(["--num-envs", "8", "--out", str(out), "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert "does not fit these settings" in err and "['env_state']" in err and str(out / "checkpoint.msgpack") in err
+    assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == before
+
+    # Resuming takes the settings from the checkpoint and ends where an uninterrupted run ends.
+    assert cli.main(["--out", str(out), "--resume", "--no-progress"]) == 0
+    records = training_log.read_records(out / "metrics.jsonl")
+    assert [r["strikes"] for r in records] == [12, 24]
+    assert records[1]["eval_policy_strikes"] == 12 and records[1]["wall_s"] > records[0]["wall_s"]
+    resumed = ckpt.load_checkpoint(out / "checkpoint.msgpack")
+    final = trainer.restore(trained[0][-1], resumed)
+    assert_trees_equal(params_of(final), params_of(trained[0][-1]))
+    assert_trees_equal(jax.device_get(final.env_state.obs), jax.device_get(trained[0][-1].env_state.obs))
+    assert int(final.strikes) == 24 and resumed.agent == "lowlevel"
+
+    # The shipped policy is the best evaluated one, loadable for evaluation.
+    variables = ckpt.load_policy_variables(out / "policy.msgpack", "lowlevel")
+    assert set(variables) == {"params"}
+    best = max(r["eval_success"] for r in records)
+    assert ckpt.read_policy(out / "policy.msgpack")["metadata"]["eval_success"] == best
+    with pytest.raises(ckpt.CheckpointError):
+        ckpt.load_policy_variables(out / "policy.msgpack", "global")
+    png = (out / "learning_curve.png").read_bytes()
+    assert png.startswith(b"\x89PNG")
+    assert sorted(os.listdir(out)) == sorted(
+        ["checkpoint.msgpack", "config.json", "learning_curve.png", "metrics.jsonl", "policy.msgpack"]
+    )

@@ -1,0 +1,328 @@
+"""Train the low-level or the global striker with jitted double DQN on MJX.
+
+    python train.py --agent lowlevel --num-envs 2048 --out runs/lowlevel
+    python train.py --agent global --out runs/global
+    python train.py --out runs/lowlevel --resume --total-strikes 300000
+
+Writes into --out (default runs/AGENT):
+  metrics.jsonl         one JSON record per chunk (strikes, wall-clock, loss, epsilon, evaluation)
+  learning_curve.png    evaluation success against strikes and against wall-clock
+  checkpoint.msgpack    the whole training state, after every chunk and on Ctrl-C (for --resume)
+  policy.msgpack        the best evaluated network so far, small enough to ship
+  config.json           the training settings
+  throughput.json       with --measure-rollout: training against rollout-only strikes/s
+
+Evaluation runs every chunk, on a fixed set of --eval-episodes episodes, greedy, first episode of
+each environment only. On --resume, settings not given on the command line come from the
+checkpoint. Impossible settings end with exit code 2 before anything is written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import jax
+
+from mjx_strike import checkpoint as checkpoint_lib
+from mjx_strike import training_log
+from mjx_strike.networks import AGENTS
+from mjx_strike.train import PAPER_BUDGET_STRIKES, TrainConfig, default_config, make_train
+
+EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
+
+# (flag, TrainConfig field or "dqn.<DQNConfig field>", type, help)
+SETTINGS = (
+    ("--num-envs", "num_envs", int, "training environments stepped in one batch (default 2048)"),
+    ("--total-strikes", "total_strikes", int, "training strikes over all environments, rounded up to whole chunks"),
+    ("--gradient-steps", "gradient_steps", int, "gradient steps after each iteration"),
+    ("--strikes-per-iteration", "strikes_per_iteration", int, "strikes of every environment between updates"),
+    ("--chunk-iterations", "iterations_per_chunk", int, "iterations per jitted chunk (one evaluation each)"),
+    ("--buffer-size", "buffer_size", int, "replay buffer capacity in transitions"),
+    ("--learning-starts", "learning_starts", int, "training strikes before the first update"),
+    ("--eval-episodes", "eval_episodes", int, "fixed evaluation episodes (default 256)"),
+    ("--max-strikes", "max_strikes", int, "strike limit of an episode (default 15)"),
+    ("--learning-rate", "dqn.learning_rate", float, "Adam learning rate (default 1e-3)"),
+    ("--discount", "dqn.discount", float, "discount factor (paper: 0.9; 0 also mentioned)"),
+    ("--tau", "dqn.tau", float, "soft target update rate (paper: 0.005)"),
+    ("--batch-size", "dqn.batch_size", int, "transitions per gradient step (default 256)"),
+    ("--huber-delta", "dqn.huber_delta", float, "Huber loss threshold (default 1)"),
+    ("--max-grad-norm", "dqn.max_grad_norm", float, "global gradient-norm clip (default 10)"),
+    ("--epsilon-start", "dqn.epsilon_start", float, "exploration rate at the start (default 1)"),
+    ("--epsilon-end", "dqn.epsilon_end", float, "exploration rate after the decay (default 0.05)"),
+    ("--epsilon-decay-strikes", "dqn.epsilon_decay_steps", int, "training strikes of the linear epsilon decay"),
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="train.py", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--agent", choices=AGENTS, help="which striker to train (default lowlevel)")
+    parser.add_argument("--seed", type=int, default=0, help="training seed (default 0)")
+    parser.add_argument("--out", help="output directory (default runs/AGENT)")
+    parser.add_argument("--resume", action="store_true", help="continue from --out/checkpoint.msgpack")
+    parser.add_argument(
+        "--measure-rollout",
+        action="store_true",
+        help="after training, time rollout-only chunks at the same batch size (throughput.json)",
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar (one line per chunk instead)")
+    for flag, _, kind, text in SETTINGS:
+        parser.add_argument(flag, type=kind, default=None, help=text)
+    return parser
+
+
+class UsageError(Exception):
+    """An impossible setting: reported with exit code 2, and nothing is written."""
+
+
+def resolve_config(args, base: TrainConfig) -> TrainConfig:
+    """``base`` with the settings given on the command line."""
+    top, learner = {}, {}
+    for flag, field, _, _ in SETTINGS:
+        value = getattr(args, flag[2:].replace("-", "_"))
+        if value is None:
+            continue
+        if field.startswith("dqn."):
+            learner[field[4:]] = value
+        else:
+            top[field] = value
+    config = dataclasses.replace(base, **top, dqn=dataclasses.replace(base.dqn, **learner))
+    try:
+        config.validate()
+    except ValueError as error:
+        raise UsageError(str(error)) from None
+    return config
+
+
+def prepare(args):
+    """Everything checked before the output directory is touched: (config, checkpoint or None,
+    paths)."""
+    agent = args.agent
+    out = Path(args.out) if args.out else Path("runs") / (agent or "lowlevel")
+    paths = {
+        "out": out,
+        "checkpoint": out / "checkpoint.msgpack",
+        "policy": out / "policy.msgpack",
+        "metrics": out / "metrics.jsonl",
+        "curve": out / "learning_curve.png",
+        "config": out / "config.json",
+        "throughput": out / "throughput.json",
+    }
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out} exists and is not a directory")
+    resumed = None
+    if args.resume:
+        try:
+            resumed = checkpoint_lib.load_checkpoint(paths["checkpoint"])
+        except checkpoint_lib.CheckpointError as error:
+            raise UsageError(f"cannot resume: {error}") from None
+        if agent is not None and agent != resumed.agent:
+            raise UsageError(
+                f"cannot resume: {paths['checkpoint']} is a checkpoint of the {resumed.agent!r} agent, "
+                f"not of {agent!r}"
+            )
+        try:
+            base = TrainConfig.from_dict(resumed.config)
+        except (TypeError, KeyError, ValueError) as error:
+            raise UsageError(f"cannot resume: {paths['checkpoint']}: unreadable config ({error})") from None
+    else:
+        if paths["checkpoint"].exists():
+            raise UsageError(
+                f"{out} already holds a training run ({paths['checkpoint'].name}): pass --resume to continue "
+                "it, or choose another --out"
+            )
+        base = default_config(agent or "lowlevel")
+    return resolve_config(args, base), resumed, paths
+
+
+def check_fits(trainer, resumed) -> None:
+    differences = checkpoint_lib.shape_differences(resumed.arrays, trainer.checkpoint_tree(trainer.state_shapes()))
+    if differences:
+        raise UsageError(
+            f"cannot resume: {resumed.path} does not fit these settings (another --num-envs or "
+            f"--buffer-size?): {checkpoint_lib.describe_differences(differences)}"
+        )
+
+
+def chunk_record(metrics, **extra) -> dict:
+    record = {name: training_log.json_number(value.item()) for name, value in metrics.items()}
+    if not metrics["learning_iterations"]:
+        for name in ("loss", "q_mean", "target_mean", "grad_norm", "valid_fraction"):
+            record[name] = None
+    record.update(extra)
+    return record
+
+
+def progress_text(record) -> dict:
+    loss = record["loss"]
+    return {
+        "strikes/s": f"{record['strikes_per_s']:.0f}",
+        "loss": "-" if loss is None else f"{loss:.3g}",
+        "eps": f"{record['epsilon']:.2f}",
+        "eval": f"{100 * record['eval_success']:.1f}%",
+    }
+
+
+def measure_rollout(trainer, state, training_rates, path) -> dict:
+    """Time rollout-only chunks (acting and physics, no learning, no evaluation environments) at
+    the training batch size, and compare with the training chunks' strikes/s."""
+    compiled = jax.jit(trainer.rollout_chunk).lower(state).compile()
+    jax.block_until_ready(compiled(state))  # the first run also warms the device
+    config = trainer.config
+    strikes = config.num_envs * config.iterations_per_chunk * config.strikes_per_iteration
+    start = time.perf_counter()
+    jax.block_until_ready(compiled(state))
+    rollout_rate = strikes / (time.perf_counter() - start)
+    training_rate = statistics.median(training_rates)
+    result = {
+        "device": jax.devices()[0].device_kind,
+        "agent": config.agent,
+        "num_envs": config.num_envs,
+        "gradient_steps_per_iteration": config.gradient_steps,
+        "training_strikes_per_s": training_rate,
+        "rollout_only_strikes_per_s": rollout_rate,
+        "ratio": training_rate / rollout_rate,
+    }
+    path.write_text(json.dumps(result, indent=1) + "\n")
+    return result
+
+
+def main(argv=None) -> int:
+    process_start = time.perf_counter()
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exit_request:
+        return exit_request.code
+    # MJX runs in float32; TF32 matrix products on GPUs break its physics (DESIGN.md, section 6).
+    jax.config.update("jax_default_matmul_precision", "highest")
+    try:
+        config, resumed, paths = prepare(args)
+        trainer = make_train(config)
+        if resumed is not None:
+            check_fits(trainer, resumed)
+    except UsageError as error:
+        print(f"train.py: error: {error}", file=sys.stderr)
+        return EXIT_USAGE
+    from tqdm import tqdm
+
+    agent = config.agent
+    metadata = dict(resumed.metadata) if resumed else {"seed": args.seed}
+    wall_offset = metadata.get("wall_s", 0.0)
+
+    def wall() -> float:
+        return wall_offset + time.perf_counter() - process_start
+
+    paths["out"].mkdir(parents=True, exist_ok=True)
+    paths["config"].write_text(json.dumps({"agent": agent, "seed": metadata["seed"], **config.to_dict()}, indent=1) + "\n")
+    if resumed is None:
+        paths["metrics"].write_text("")
+    records = training_log.read_records(paths["metrics"])
+    print(
+        f"{agent} agent on {jax.devices()[0].device_kind}: {config.num_envs} environments, "
+        f"{config.strikes_per_chunk} strikes per chunk, up to {config.total_strikes} strikes -> {paths['out']}",
+        file=sys.stderr,
+    )
+
+    state = None
+
+    def save(current_state) -> None:
+        metadata["wall_s"] = wall()
+        checkpoint_lib.save_checkpoint(
+            paths["checkpoint"], agent, config.to_dict(), trainer.checkpoint_tree(current_state), metadata
+        )
+
+    try:
+        started = time.perf_counter()
+        state = trainer.init(jax.random.PRNGKey(metadata["seed"]))
+        if resumed is not None:
+            state = trainer.restore(state, resumed)
+        jax.block_until_ready(state)
+        init_s = time.perf_counter() - started
+        compile_s = trainer.compile_chunk(state)
+        strikes_done = int(state.strikes)
+        best = metadata.get("best_eval_success", -1.0)
+        total = config.num_chunks * config.strikes_per_chunk
+        progress = tqdm(
+            total=total,
+            initial=min(strikes_done, total),
+            unit="strike",
+            unit_scale=True,
+            disable=args.no_progress,
+            file=sys.stderr,
+        )
+        training_rates = []
+        first = True
+        chunk_start_wall = wall()
+        pending = trainer.run_chunk(state) if strikes_done < config.total_strikes else None
+        while pending is not None:
+            new_state, metrics = pending
+            metrics = jax.device_get(metrics)
+            chunk_end_wall = wall()
+            # Dispatch the next chunk before the host work, so that the device stays busy.
+            pending = trainer.run_chunk(new_state) if metrics["strikes"] < config.total_strikes else None
+            chunk_s = chunk_end_wall - chunk_start_wall
+            record = chunk_record(
+                metrics,
+                wall_s=chunk_end_wall,
+                chunk_s=chunk_s,
+                strikes_per_s=config.strikes_per_chunk / chunk_s,
+                eval_policy_strikes=int(state.strikes),
+                eval_policy_wall_s=chunk_start_wall,
+            )
+            if first:
+                record.update(init_s=init_s, compile_s=compile_s)
+                first = False
+            training_rates.append(record["strikes_per_s"])
+            if record["eval_success"] > best:
+                best = record["eval_success"]
+                metadata["best_eval_success"] = best
+                checkpoint_lib.save_policy(
+                    paths["policy"],
+                    agent,
+                    trainer.policy_variables(state),
+                    config.to_dict(),
+                    {"eval_success": best, "strikes": record["eval_policy_strikes"], "seed": metadata["seed"]},
+                )
+            state = new_state
+            save(state)
+            training_log.append_record(paths["metrics"], record)
+            records.append(record)
+            training_log.plot_learning_curve(records, paths["curve"], agent, PAPER_BUDGET_STRIKES[agent])
+            progress.update(config.strikes_per_chunk)
+            progress.set_postfix(progress_text(record))
+            if args.no_progress:
+                print(json.dumps({k: record[k] for k in ("chunk", "strikes", "wall_s", "eval_success")}), file=sys.stderr)
+            chunk_start_wall = chunk_end_wall
+        progress.close()
+    except KeyboardInterrupt:
+        if state is not None:
+            save(state)
+            print(f"\ninterrupted: checkpoint of {int(state.strikes)} strikes in {paths['checkpoint']}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+    summary = {
+        "agent": agent,
+        "strikes": int(state.strikes),
+        "wall_s": round(wall(), 1),
+        "best_eval_success": metadata.get("best_eval_success"),
+        "last_eval_success": records[-1]["eval_success"] if records else None,
+    }
+    if training_rates:
+        summary["training_strikes_per_s"] = round(statistics.median(training_rates), 1)
+    if args.measure_rollout and training_rates:
+        summary["throughput"] = measure_rollout(trainer, state, training_rates, paths["throughput"])
+    print(json.dumps(summary), file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
