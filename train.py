@@ -39,24 +39,30 @@ EXIT_INTERRUPTED = 130
 
 # (flag, TrainConfig field or "dqn.<DQNConfig field>", type, help)
 SETTINGS = (
-    ("--num-envs", "num_envs", int, "training environments stepped in one batch (default 2048)"),
+    ("--num-envs", "num_envs", int, "training environments stepped in one batch"),
     ("--total-strikes", "total_strikes", int, "training strikes over all environments, rounded up to whole chunks"),
     ("--gradient-steps", "gradient_steps", int, "gradient steps after each iteration"),
     ("--strikes-per-iteration", "strikes_per_iteration", int, "strikes of every environment between updates"),
     ("--chunk-iterations", "iterations_per_chunk", int, "iterations per jitted chunk (one evaluation each)"),
     ("--buffer-size", "buffer_size", int, "replay buffer capacity in transitions"),
     ("--learning-starts", "learning_starts", int, "training strikes before the first update"),
-    ("--eval-episodes", "eval_episodes", int, "fixed evaluation episodes (default 256)"),
-    ("--max-strikes", "max_strikes", int, "strike limit of an episode (default 15)"),
-    ("--learning-rate", "dqn.learning_rate", float, "Adam learning rate (default 1e-3)"),
-    ("--discount", "dqn.discount", float, "discount factor (paper: 0.9; 0 also mentioned)"),
-    ("--tau", "dqn.tau", float, "soft target update rate (paper: 0.005)"),
-    ("--batch-size", "dqn.batch_size", int, "transitions per gradient step (default 256)"),
-    ("--huber-delta", "dqn.huber_delta", float, "Huber loss threshold (default 1)"),
-    ("--max-grad-norm", "dqn.max_grad_norm", float, "global gradient-norm clip (default 10)"),
-    ("--epsilon-start", "dqn.epsilon_start", float, "exploration rate at the start (default 1)"),
-    ("--epsilon-end", "dqn.epsilon_end", float, "exploration rate after the decay (default 0.05)"),
+    ("--eval-episodes", "eval_episodes", int, "fixed evaluation episodes"),
+    ("--max-strikes", "max_strikes", int, "strike limit of an episode"),
+    ("--learning-rate", "dqn.learning_rate", float, "Adam learning rate"),
+    ("--discount", "dqn.discount", float, "discount factor; the paper used 0.9 and mentions 0"),
+    ("--tau", "dqn.tau", float, "soft target update rate, the paper's"),
+    ("--batch-size", "dqn.batch_size", int, "transitions per gradient step"),
+    ("--huber-delta", "dqn.huber_delta", float, "Huber loss threshold"),
+    ("--max-grad-norm", "dqn.max_grad_norm", float, "global gradient-norm clip"),
+    ("--epsilon-start", "dqn.epsilon_start", float, "exploration rate at the start"),
+    ("--epsilon-end", "dqn.epsilon_end", float, "exploration rate after the decay"),
     ("--epsilon-decay-strikes", "dqn.epsilon_decay_steps", int, "training strikes of the linear epsilon decay"),
+    (
+        "--network-matmul-precision",
+        "network_matmul_precision",
+        str,
+        "matrix-product precision of the networks; the physics always runs at 'highest'",
+    ),
 )
 
 
@@ -64,9 +70,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="train.py", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--agent", choices=AGENTS, help="which striker to train (default lowlevel)")
-    parser.add_argument("--seed", type=int, default=0, help="training seed (default 0)")
-    parser.add_argument("--out", help="output directory (default runs/AGENT)")
+    parser.add_argument("--agent", choices=AGENTS, help="which striker to train")
+    parser.add_argument("--seed", type=int, default=0, help="training seed")
+    parser.add_argument("--out", help="output directory")
     parser.add_argument("--resume", action="store_true", help="continue from --out/checkpoint.msgpack")
     parser.add_argument(
         "--measure-rollout",
@@ -74,9 +80,21 @@ def build_parser() -> argparse.ArgumentParser:
         help="after training, time rollout-only chunks at the same batch size (throughput.json)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar (one line per chunk instead)")
-    for flag, _, kind, text in SETTINGS:
-        parser.add_argument(flag, type=kind, default=None, help=text)
+    defaults = {agent: default_config(agent) for agent in AGENTS}
+    for flag, field, kind, text in SETTINGS:
+        values = {agent: setting(config, field) for agent, config in defaults.items()}
+        if len(set(values.values())) == 1:
+            shown = f"default {values['lowlevel']}"
+        else:
+            shown = "default " + ", ".join(f"{agent} {value}" for agent, value in values.items())
+        parser.add_argument(flag, type=kind, default=None, help=f"{text} ({shown})")
     return parser
+
+
+def setting(config: TrainConfig, field: str):
+    if field.startswith("dqn."):
+        return getattr(config.dqn, field[4:])
+    return getattr(config, field)
 
 
 class UsageError(Exception):

@@ -1,8 +1,9 @@
 """Throughput of the push-by-strike environment against raw batched ``mjx.step``.
 
 For each task and batch size: compile time of a jitted rollout, strikes/s and physics steps/s of a
-random policy through ``mjx_strike.rollout``, raw ``mjx.step`` steps/s of the same model and batch
-in the same run, and their ratio. Prints a table and writes JSON.
+random policy through ``mjx_strike.rollout``, and raw ``mjx.step`` steps/s of the same models and
+batch in the same run (driving the same strike motion, and with everything at rest), with the
+ratios. Prints a table and writes JSON.
 
     python benchmarks/bench.py --num-envs 2048 8192 32768 --out bench.json
 """
@@ -51,20 +52,43 @@ def bench_one(task, render, num_envs, strikes):
     strikes_per_s = num_envs * strikes / seconds
     physics_per_s = strikes_per_s * env.substeps_per_strike
 
-    # Raw physics: the same model and batch, nothing but mjx.step in a scan.
+    # Raw physics, two baselines on the same batch and per-environment models: one strike's motion
+    # (tip start and servo commands from the environment's own decoding, outside the timing),
+    # which isolates the environment's logic; and the objects at rest with the tip home, which
+    # shows what pushing costs the solver.
     substeps = strikes * env.substeps_per_strike
-    model, data = env.mjx_model, state.data
+    actions = jax.random.randint(jax.random.PRNGKey(3), (num_envs,), 0, env.num_actions)
 
     @jax.jit
-    def raw(data):
-        def body(d, _):
-            return jax.vmap(mjx.step, in_axes=(None, 0))(model, d), None
+    def strike_inputs(state, actions):
+        data, commands, _, _ = jax.vmap(env.strike_commands)(state.params, state.data, actions)
+        return data, commands
 
-        return jax.lax.scan(body, data, None, length=substeps)[0].qpos
+    start_data, commands = strike_inputs(state, actions)
 
-    raw.lower(data).compile()
-    raw_s = time_call(raw, data)
-    raw_per_s = num_envs * substeps / raw_s
+    @jax.jit
+    def raw_strike(params, data, commands):
+        def one(params, data, commands):
+            model = env.model_for(params)
+            body = lambda d, c: (mjx.step(model, d.replace(ctrl=c)), None)
+            return jax.lax.scan(body, data, commands)[0].qpos
+
+        return jax.vmap(one)(params, data, commands)
+
+    @jax.jit
+    def raw_rest(params, data):
+        def one(params, data):
+            model = env.model_for(params)
+            body = lambda d, _: (mjx.step(model, d), None)
+            return jax.lax.scan(body, data, None, length=substeps)[0].qpos
+
+        return jax.vmap(one)(params, data)
+
+    raw_strike.lower(state.params, start_data, commands).compile()
+    raw_rest.lower(state.params, state.data).compile()
+    strike_s = time_call(raw_strike, state.params, start_data, commands)
+    raw_per_s = num_envs * env.substeps_per_strike / strike_s
+    rest_per_s = num_envs * substeps / time_call(raw_rest, state.params, state.data)
     return {
         "task": task,
         "heightmap": render,
@@ -77,6 +101,8 @@ def bench_one(task, render, num_envs, strikes):
         "physics_steps_per_s": physics_per_s,
         "raw_physics_steps_per_s": raw_per_s,
         "ratio_to_raw": physics_per_s / raw_per_s,
+        "raw_at_rest_physics_steps_per_s": rest_per_s,
+        "ratio_to_raw_at_rest": physics_per_s / rest_per_s,
         "ms_per_batched_physics_step": 1e3 * seconds / (strikes * env.substeps_per_strike),
     }
 
@@ -109,12 +135,16 @@ def main(argv=None):
                 with open(tmp, "w") as f:
                     json.dump({"device": device.device_kind, "results": results}, f, indent=1)
                 os.replace(tmp, args.out)
-    print(f"\n{'case':14s} {'envs':>6s} {'compile s':>9s} {'strikes/s':>10s} {'phys/s':>10s} {'raw/s':>10s} {'ratio':>6s} {'ms/step':>7s}")
+    print(
+        f"\n{'case':14s} {'envs':>6s} {'compile s':>9s} {'strikes/s':>10s} {'phys/s':>10s} "
+        f"{'raw/s':>10s} {'ratio':>6s} {'rest/s':>10s} {'ratio':>6s} {'ms/step':>7s}"
+    )
     for r in results:
         case = r["task"] + ("" if r["task"] == "lowlevel" or r["heightmap"] else "-nomap")
         print(
             f"{case:14s} {r['num_envs']:6d} {r['compile_s']:9.1f} {r['strikes_per_s']:10.0f} "
             f"{r['physics_steps_per_s']:10.0f} {r['raw_physics_steps_per_s']:10.0f} {r['ratio_to_raw']:6.2f} "
+            f"{r['raw_at_rest_physics_steps_per_s']:10.0f} {r['ratio_to_raw_at_rest']:6.2f} "
             f"{r['ms_per_batched_physics_step']:7.2f}"
         )
 

@@ -264,21 +264,18 @@ class StrikeEnv:
         obstacles = jnp.stack([pose(a) for a in idx.obstacle_qpos]) if idx.obstacle_qpos else jnp.zeros((0, 3))
         return target, obstacles
 
-    def run_strike(self, params, data, action):
-        """Simulate one strike. Returns (data, plan, blocked).
+    def strike_commands(self, params, data, action):
+        """Decode one strike into physics inputs: ``(data, ctrls [substeps, 3], plan, blocked)``.
 
-        A strike the arm cannot reach, or whose start lies on an obstacle, is not executed: the
-        tip stays home while the objects settle, and the policy sees nothing move.
+        ``data`` has the tip placed at the pre-strike point; ``ctrls`` are the tip servo commands
+        of every substep (stroke, then hold while the objects settle). A strike the arm cannot
+        reach, or whose start lies on an obstacle, is not executed: the tip stays home.
         """
-        model = self.model_for(params)
-        target, _ = self.object_poses(data)
+        target, obstacles = self.object_poses(data)
         plan = strike_lib.strike_plan(target, params.target_size, action, self.config.strike, self.timestep)
         offset = self._tip_offset()
         home = jnp.asarray(model_lib.TIP_HOME) - offset
-        drive_qpos = jnp.asarray(self.index.drive_qpos)
-        drive_qvel = jnp.asarray(self.index.drive_qvel)
         pre_strike = strike_lib.pre_strike_position(plan, self.config.strike, self.timestep)
-        _, obstacles = self.object_poses(data)
         blocked = jnp.any(
             strike_lib.tip_start_blocked(
                 pre_strike,
@@ -290,27 +287,34 @@ class StrikeEnv:
             )
         )
         executed = plan.reachable & ~blocked
-        start = jnp.where(executed, pre_strike - offset, home)
-        data = data.replace(
-            qpos=data.qpos.at[drive_qpos].set(start), qvel=data.qvel.at[drive_qvel].set(0.0)
-        )
+        data = self._set_tip(data, jnp.where(executed, pre_strike - offset, home))
         # Position servo plus a velocity lead: ctrl = p + (kv / kp) v tracks a ramp without lag.
-        stroke_ctrl = plan.tip_path - offset + self._velocity_lead * plan.tip_velocity
-        stroke_ctrl = jnp.where(executed, stroke_ctrl, home)
-
+        stroke = plan.tip_path - offset + self._velocity_lead * plan.tip_velocity
         # The tip holds still at the end of its stroke while the objects settle (the target slides
-        # away from it), then withdraws home above everything, outside the physics.
-        hold = jnp.where(executed, plan.tip_path[-1] - offset, home)
-        settle_ctrl = jnp.broadcast_to(hold, (self.settle_substeps, 3))
-        ctrls = jnp.concatenate([stroke_ctrl, settle_ctrl])
+        # away from it); it withdraws afterwards, above everything, outside the physics.
+        hold = jnp.broadcast_to(plan.tip_path[-1] - offset, (self.settle_substeps, 3))
+        ctrls = jnp.where(executed, jnp.concatenate([stroke, hold]), home)
+        return data, ctrls, plan, blocked
+
+    def _set_tip(self, data, position):
+        drive_qpos = jnp.asarray(self.index.drive_qpos)
+        drive_qvel = jnp.asarray(self.index.drive_qvel)
+        return data.replace(
+            qpos=data.qpos.at[drive_qpos].set(position),
+            qvel=data.qvel.at[drive_qvel].set(0.0),
+            ctrl=position,
+        )
+
+    def run_strike(self, params, data, action):
+        """Simulate one strike. Returns (data, plan, blocked); see :meth:`strike_commands`."""
+        model = self.model_for(params)
+        data, ctrls, plan, blocked = self.strike_commands(params, data, action)
 
         def substep(data, ctrl):
             return mjx.step(model, data.replace(ctrl=ctrl)), None
 
         data, _ = jax.lax.scan(substep, data, ctrls)
-        data = data.replace(
-            qpos=data.qpos.at[drive_qpos].set(home), qvel=data.qvel.at[drive_qvel].set(0.0), ctrl=home
-        )
+        data = self._set_tip(data, jnp.asarray(model_lib.TIP_HOME) - self._tip_offset())
         return data, plan, blocked
 
     # ------------------------------------------------------------------------ observations

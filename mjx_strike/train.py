@@ -35,7 +35,6 @@ import dataclasses
 import functools
 import math
 import time
-from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -168,8 +167,11 @@ def default_config(agent: str) -> TrainConfig:
     """The defaults of ``train.py`` for ``agent``.
 
     The paper gives the discount (0.9), tau (0.005) and the global agent's budget (183,000
-    strikes); the rest was chosen for 2048 environments on one GPU, where one batched strike takes
-    seconds and a gradient step milliseconds: many updates per iteration cost little wall-clock.
+    strikes); the rest was chosen for 2048 environments on one GPU. There, one batched strike took
+    about 65 ms (low-level) and 0.5 s (global), and a chunk of 30,720 strikes with learning 1.5 s
+    and 14.6 s: the low-level agent passed 95 % evaluation success after one chunk with 128 updates
+    per iteration, the global agent after three with 32. The gradient steps per iteration trade
+    learning per strike against strikes per second.
     """
     if agent == "lowlevel":
         return TrainConfig(
@@ -230,7 +232,6 @@ class Trainer:
         self._init_compiled = None
         self._run_chunk = jax.jit(self._chunk_impl)
         self._chunk_compiled = None
-        self.rollout_chunk = jax.jit(self._rollout_chunk_impl)
 
     def __call__(self, key):
         return self.train(key)
@@ -486,10 +487,10 @@ class Trainer:
             summary[name] = over_updates(outputs[name])
         return summary
 
-    def _rollout_chunk_impl(self, state: TrainerState) -> TrainerState:
+    def rollout_chunk(self, state: TrainerState) -> TrainerState:
         """A chunk's strikes on the training environments with acting only (no evaluation
         environments, no insertion, no updates): the baseline that training throughput is
-        compared against."""
+        compared against. Pure: jit it."""
         config = self.config
         strikes = config.iterations_per_chunk * config.strikes_per_iteration
         epsilon = dqn.epsilon_at(state.strikes, config.dqn)

@@ -1,0 +1,27 @@
+"""The shipped checkpoints still work: A* + the low-level striker on the 12 shipped scenes."""
+
+from pathlib import Path
+
+import pytest
+
+from mjx_strike import evaluation
+from mjx_strike.policies import load_policy
+from mjx_strike.scene import load_scenes
+
+ROOT = Path(__file__).resolve().parent.parent
+LOWLEVEL = ROOT / "checkpoints" / "lowlevel.msgpack"
+GLOBAL = ROOT / "checkpoints" / "global.msgpack"
+
+
+def test_astar_with_the_shipped_lowlevel_policy_solves_the_shipped_scenes():
+    policy = load_policy(LOWLEVEL, "lowlevel")
+    scenes = load_scenes(evaluation.SCENES_PATH)[:12]
+    records = [evaluation.run_astar_lowlevel(scene, policy) for scene in scenes]
+    failures = [(r["name"], r.get("stop_reason")) for r in records if not r["success"]]
+    assert sum(r["success"] for r in records) >= 11, failures
+
+
+@pytest.mark.parametrize("path, agent", [(LOWLEVEL, "lowlevel"), (GLOBAL, "global")])
+def test_shipped_checkpoints_fit_their_networks(path, agent):
+    policy = load_policy(path, agent)
+    assert policy.agent == agent
