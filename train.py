@@ -15,6 +15,11 @@ Writes into --out (default runs/AGENT):
 Evaluation runs every chunk, on a fixed set of --eval-episodes episodes, greedy, first episode of
 each environment only. On --resume, settings not given on the command line come from the
 checkpoint. Impossible settings end with exit code 2 before anything is written.
+
+--devices N (default: all local devices) splits the environments, the replay buffer and every
+batch over N devices and averages the gradients over them; --num-envs, --eval-episodes,
+--buffer-size and --batch-size must be divisible by N. A run resumes on as many devices as it was
+started on.
 """
 
 from __future__ import annotations
@@ -80,6 +85,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="after training, time rollout-only chunks at the same batch size (throughput.json)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar (one line per chunk instead)")
+    parser.add_argument(
+        "--devices",
+        type=int,
+        default=None,
+        help="devices to split environments, replay buffer and batches over (default: all local devices; "
+        "on --resume, the checkpoint's)",
+    )
     defaults = {agent: default_config(agent) for agent in AGENTS}
     for flag, field, kind, text in SETTINGS:
         values = {agent: setting(config, field) for agent, config in defaults.items()}
@@ -112,11 +124,16 @@ def resolve_config(args, base: TrainConfig) -> TrainConfig:
             learner[field[4:]] = value
         else:
             top[field] = value
+    if args.devices is not None:
+        top["devices"] = args.devices
     config = dataclasses.replace(base, **top, dqn=dataclasses.replace(base.dqn, **learner))
     try:
         config.validate()
     except ValueError as error:
         raise UsageError(str(error)) from None
+    available = jax.local_device_count()
+    if config.devices > available:
+        raise UsageError(f"--devices {config.devices}: only {available} local devices are available")
     return config
 
 
@@ -151,13 +168,18 @@ def prepare(args):
             base = TrainConfig.from_dict(resumed.config)
         except (TypeError, KeyError, ValueError) as error:
             raise UsageError(f"cannot resume: {paths['checkpoint']}: unreadable config ({error})") from None
+        # The replay shards are laid out per device: another count would mix them up.
+        if args.devices is not None and args.devices != base.devices:
+            raise UsageError(
+                f"cannot resume: {paths['checkpoint']} was trained on {base.devices} devices, not --devices {args.devices}"
+            )
     else:
         if paths["checkpoint"].exists():
             raise UsageError(
                 f"{out} already holds a training run ({paths['checkpoint'].name}): pass --resume to continue "
                 "it, or choose another --out"
             )
-        base = default_config(agent or "lowlevel")
+        base = dataclasses.replace(default_config(agent or "lowlevel"), devices=jax.local_device_count())
     return resolve_config(args, base), resumed, paths
 
 
@@ -245,7 +267,7 @@ def main(argv=None) -> int:
         paths["metrics"].write_text("")
     records = training_log.read_records(paths["metrics"])
     print(
-        f"{agent} agent on {jax.devices()[0].device_kind}: {config.num_envs} environments, "
+        f"{agent} agent on {config.devices} x {jax.devices()[0].device_kind}: {config.num_envs} environments, "
         f"{config.strikes_per_chunk} strikes per chunk, up to {config.total_strikes} strikes -> {paths['out']}",
         file=sys.stderr,
     )

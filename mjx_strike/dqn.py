@@ -17,6 +17,12 @@ observation, because the state it reached still has a future; the episode was
 only cut short for bookkeeping. So the learner never reads a `truncated` flag
 (a batch may carry one for logging): only the environment's reset uses it, and
 `next_obs` must be the observation before that reset.
+
+Data-parallel learning: called inside `shard_map` with `axis_name`, each device
+holds a slice of the batch, and `dqn_update` averages the loss, gradients,
+metrics and BatchNorm averages over that axis (`lax.pmean`), so replicated
+parameters stay identical on every device and, for networks without BatchNorm,
+one step equals the step on the whole batch up to float rounding.
 """
 
 import dataclasses
@@ -105,11 +111,25 @@ def double_dqn_targets(q_next_online, q_next_target, reward, terminal, discount)
     return jnp.asarray(reward, jnp.float32) + discount * not_terminal * next_value
 
 
-def masked_huber_loss(predictions, targets, valid, delta):
-    """Mean Huber loss over the items where `valid` is true (0 when none are)."""
+def batch_total(values, axis_name=None):
+    """The sum of `values` over the whole batch: over all shards of `axis_name`, when given."""
+    total = jnp.sum(values)
+    return total if axis_name is None else jax.lax.psum(total, axis_name)
+
+
+def masked_huber_loss(predictions, targets, valid, delta, axis_name=None):
+    """Mean Huber loss over the items where `valid` is true (0 when none are).
+
+    With `axis_name` the batch is split over that axis: each shard returns its
+    share scaled by the number of shards, so that the pmean over shards (of the
+    loss and of its gradients) is the mean over the whole batch.
+    """
     weights = jnp.asarray(valid, jnp.float32)
     losses = optax.losses.huber_loss(predictions, targets, delta=delta)
-    return jnp.sum(weights * losses) / jnp.maximum(jnp.sum(weights), 1.0)
+    count = jnp.maximum(batch_total(weights, axis_name), 1.0)
+    if axis_name is None:
+        return jnp.sum(weights * losses) / count
+    return jax.lax.axis_size(axis_name) * jnp.sum(weights * losses) / count
 
 
 def neutralise_invalid(batch: dict) -> dict:
@@ -146,31 +166,42 @@ def compute_targets(train_state: TrainState, batch: dict, network, discount: flo
     return jax.lax.stop_gradient(targets)
 
 
-def dqn_loss(params, batch_stats, batch: dict, targets, network, huber_delta: float):
-    """Huber loss of Q_online(s, a) against `targets`, averaged over valid items.
+def dqn_loss(params, batch_stats, batch: dict, targets, network, huber_delta: float, axis_name=None):
+    """Huber loss of Q_online(s, a) against `targets`, averaged over valid items
+    (this shard's share of it with `axis_name`, see `masked_huber_loss`).
 
     Returns (loss, (new_batch_stats, q_taken)). BatchNorm runs in training mode
     with statistics of the valid items only (of all items when none is valid,
     which only happens for an all-dummy batch).
     """
     valid = jnp.asarray(batch.get("valid", jnp.ones_like(batch["reward"], bool)), bool)
-    stats_mask = valid | ~jnp.any(valid)
+    stats_mask = valid | (batch_total(valid, axis_name) == 0)
     q, new_batch_stats = apply_q(
         network, network_variables(params, batch_stats), batch["obs"], train=True, mask=stats_mask
     )
     q_taken = jnp.take_along_axis(q, batch["action"][:, None].astype(jnp.int32), axis=-1)[:, 0]
-    loss = masked_huber_loss(q_taken, targets, valid, huber_delta)
+    loss = masked_huber_loss(q_taken, targets, valid, huber_delta, axis_name)
     return loss, (new_batch_stats, q_taken)
 
 
-def dqn_update(train_state: TrainState, batch: dict, network, config: DQNConfig):
+def dqn_update(train_state: TrainState, batch: dict, network, config: DQNConfig, axis_name=None):
     """One gradient step on `batch`, then the soft target update
-    target <- tau * online + (1 - tau) * target (weights and BatchNorm averages)."""
+    target <- tau * online + (1 - tau) * target (weights and BatchNorm averages).
+
+    With `axis_name` (inside `shard_map`, `train_state` replicated, `batch` this
+    device's slice of the global batch) the loss, gradients, metrics and new
+    BatchNorm averages are averaged over that axis before the optimiser step,
+    so every device takes the same step. Without BatchNorm that step is the
+    one-device step on the whole batch; BatchNorm layers normalise each device's
+    slice with its own statistics, as with a smaller batch.
+    """
     batch = neutralise_invalid(batch)
     targets = compute_targets(train_state, batch, network, config.discount)
     (loss, (new_batch_stats, q_taken)), grads = jax.value_and_grad(dqn_loss, has_aux=True)(
-        train_state.params, train_state.batch_stats, batch, targets, network, config.huber_delta
+        train_state.params, train_state.batch_stats, batch, targets, network, config.huber_delta, axis_name
     )
+    if axis_name is not None:
+        loss, grads, new_batch_stats = jax.lax.pmean((loss, grads, new_batch_stats), axis_name)
     updates, opt_state = make_optimizer(config).update(grads, train_state.opt_state, train_state.params)
     params = optax.apply_updates(train_state.params, updates)
     new_state = TrainState(
@@ -182,13 +213,13 @@ def dqn_update(train_state: TrainState, batch: dict, network, config: DQNConfig)
         step=train_state.step + 1,
     )
     weights = batch["valid"].astype(jnp.float32)
-    num_valid = jnp.maximum(jnp.sum(weights), 1.0)
+    num_valid = jnp.maximum(batch_total(weights, axis_name), 1.0)
     metrics = {
         "loss": loss,
-        "q_mean": jnp.sum(weights * q_taken) / num_valid,
-        "target_mean": jnp.sum(weights * targets) / num_valid,
+        "q_mean": batch_total(weights * q_taken, axis_name) / num_valid,
+        "target_mean": batch_total(weights * targets, axis_name) / num_valid,
         "grad_norm": optax.tree_utils.tree_norm(grads),
-        "valid_fraction": jnp.mean(weights),
+        "valid_fraction": jnp.mean(weights) if axis_name is None else jax.lax.pmean(jnp.mean(weights), axis_name),
     }
     return new_state, metrics
 

@@ -10,7 +10,7 @@
 Both models can drop the obstacles (the low-level task has none). Object sizes, masses and friction
 are not fixed in the file: :class:`ObjectParams` carries them per environment, and
 :func:`apply_params_mjx` writes them into an ``mjx.Model`` inside jit/vmap, or
-:func:`apply_params_mujoco` into a plain ``MjModel``. Every obstacle body holds a box geom and a
+:func:`write_params_spec` into the spec a plain ``MjModel`` is compiled from. Every obstacle body holds a box geom and a
 16-sided prism (the cylinder, legal in MJX where box-cylinder pairs are not); the geom a scene does
 not use is parked ``park_height(slot)`` above its body: far from anything it could touch, and a
 metre apart between slots so that two parked geoms never meet when their obstacles are close.

@@ -25,6 +25,12 @@ goal, object kinds, poses and sizes), never height maps: maps are rendered for t
 Bootstrapping uses the true next observation of each strike (``State.final_obs``) and the
 ``terminal`` flag alone, so truncation by the strike limit still bootstraps.
 
+With ``devices`` N > 1 the training runs data-parallel over a one-axis mesh of N devices
+(``shard_map``): every device steps ``num_envs / N`` training and ``eval_episodes / N`` evaluation
+environments, fills its own replay shard of ``buffer_size / N`` transitions, samples
+``batch_size / N`` of each batch from it, and the gradients and metrics are averaged over the
+devices (``dqn.dqn_update`` with ``axis_name``), so the parameters stay replicated and identical.
+
 Physics runs in float32: callers on GPUs should set ``jax_default_matmul_precision`` to
 ``"highest"`` before tracing (``train.py`` does).
 """
@@ -39,6 +45,8 @@ import time
 import jax
 import jax.numpy as jnp
 from flax import struct
+from jax.sharding import Mesh, NamedSharding
+from jax.sharding import PartitionSpec as P
 
 from mjx_strike import dqn, networks, replay
 from mjx_strike.checkpoint import Checkpoint, unflatten_like
@@ -53,6 +61,9 @@ MATMUL_PRECISIONS = ("default", "bfloat16", "tensorfloat32", "float32", "highest
 # ``init`` runs once per training run, so its program is compiled without XLA's backend
 # optimisations: that cut its compile time from 39 s to 6 s on a 2-core CPU.
 ONE_SHOT_COMPILER_OPTIONS = {"xla_backend_optimization_level": 0}
+
+# The mesh axis that environments, replay shards and batches are split over.
+DEVICE_AXIS = "devices"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -78,6 +89,8 @@ class TrainConfig:
     # The networks may use faster matrix products than the physics, which needs full float32
     # (DESIGN.md, section 6): TF32 on GPUs, no difference on CPUs.
     network_matmul_precision: str = "tensorfloat32"
+    # Devices the environments, the replay buffer and every batch are split over.
+    devices: int = 1
     dqn: dqn.DQNConfig = dqn.DQNConfig()
 
     @property
@@ -105,6 +118,7 @@ class TrainConfig:
             "buffer_size",
             "eval_episodes",
             "max_strikes",
+            "devices",
         )
         for name in positive:
             value = getattr(self, name)
@@ -129,6 +143,16 @@ class TrainConfig:
                 f"strikes is shorter than max_strikes {self.max_strikes}: its evaluation episodes "
                 "could not finish"
             )
+        for name, value in (
+            ("num_envs", self.num_envs),
+            ("eval_episodes", self.eval_episodes),
+            ("buffer_size", self.buffer_size),
+            ("batch_size", self.dqn.batch_size),
+        ):
+            if value % self.devices:
+                raise ValueError(
+                    f"{name} {value} is not divisible by devices {self.devices}: every device takes an equal share"
+                )
         if self.network_matmul_precision not in MATMUL_PRECISIONS:
             raise ValueError(
                 f"network_matmul_precision must be one of {MATMUL_PRECISIONS}, got {self.network_matmul_precision!r}"
@@ -196,6 +220,8 @@ class TrainerState:
     # The fixed evaluation episodes, [eval_episodes]; derived from the config, not checkpointed.
     eval_start: State
     learner: dqn.TrainState
+    # With N devices, device d's replay shard is data[d * buffer_size / N:(d + 1) * buffer_size / N];
+    # insert_index and size, the same for every shard, count within one shard.
     buffer: replay.ReplayBuffer
     key: jax.Array  # raw uint32 PRNG key
     strikes: jax.Array  # int32: training strikes taken
@@ -228,9 +254,28 @@ class Trainer:
         self.config = config
         self.env = StrikeEnv(config.env_config())
         self.network = networks.make_network(config.agent)
-        self._init = jax.jit(self._init_impl)
+        if config.devices == 1:
+            self.axis_name = None
+            self._init = jax.jit(self._init_impl)
+            self._chunk = self._chunk_impl
+        else:
+            available = jax.device_count()
+            if config.devices > available:
+                raise ValueError(f"devices {config.devices} exceeds the {available} devices available")
+            self.axis_name = DEVICE_AXIS
+            self.mesh = Mesh(jax.devices()[: config.devices], (DEVICE_AXIS,))
+            specs = self._state_specs()
+            self.state_shardings = jax.tree.map(
+                lambda spec: NamedSharding(self.mesh, spec), specs, is_leaf=lambda x: isinstance(x, P)
+            )
+            self._init = jax.jit(self._init_impl, out_shardings=self.state_shardings)
+            # Without the replication check, gradients stay per device for dqn_update to average;
+            # the replicated outputs (parameters, key, counters, metrics) are equal on every device.
+            self._chunk = jax.shard_map(
+                self._chunk_impl, mesh=self.mesh, in_specs=(specs,), out_specs=(specs, P()), check_vma=False
+            )
         self._init_compiled = None
-        self._run_chunk = jax.jit(self._chunk_impl)
+        self._run_chunk = jax.jit(self._chunk)
         self._chunk_compiled = None
 
     def __call__(self, key):
@@ -241,7 +286,7 @@ class Trainer:
         key = raw_key(key)
         if self._init_compiled is None:
             self._init_compiled = self._init.lower(key).compile(ONE_SHOT_COMPILER_OPTIONS)
-        return self._init_compiled(key)
+        return self._placed(self._init_compiled(key))
 
     def compile_chunk(self, state: TrainerState) -> float:
         """Compile ``run_chunk`` for ``state`` ahead of time; returns the seconds it took (0 when
@@ -249,14 +294,14 @@ class Trainer:
         if self._chunk_compiled is not None:
             return 0.0
         start = time.perf_counter()
-        self._chunk_compiled = self._run_chunk.lower(state).compile()
+        self._chunk_compiled = self._run_chunk.lower(self._placed(state)).compile()
         return time.perf_counter() - start
 
     def run_chunk(self, state: TrainerState) -> tuple[TrainerState, dict]:
         """One chunk of ``iterations_per_chunk`` iterations; returns (state, scalar metrics)."""
         if self._chunk_compiled is None:
             self.compile_chunk(state)
-        return self._chunk_compiled(state)
+        return self._chunk_compiled(self._placed(state))
 
     def train(self, key) -> tuple[TrainerState, list[dict]]:
         """The whole budget as a Python loop over jitted chunks; returns the state and one metrics
@@ -272,7 +317,7 @@ class Trainer:
         """The same training as :meth:`train`, pure and traceable (jit, vmap over keys); metrics
         come stacked with a leading [num_chunks] axis."""
         state = self._init_impl(raw_key(key))
-        return jax.lax.scan(lambda s, _: self._chunk_impl(s), state, None, length=self.config.num_chunks)
+        return jax.lax.scan(lambda s, _: self._chunk(s), state, None, length=self.config.num_chunks)
 
     def state_shapes(self) -> TrainerState:
         """The shapes and dtypes of a TrainerState of this config (nothing is computed)."""
@@ -287,7 +332,9 @@ class Trainer:
         """``state`` (from :meth:`init`) with the checkpointed fields replaced by ``checkpoint``'s;
         CheckpointError naming the file when the shapes differ."""
         saved = unflatten_like(checkpoint.arrays, self.checkpoint_tree(state), checkpoint.path)
-        return state.replace(**jax.device_put(saved))
+        if self.axis_name is None:
+            return state.replace(**jax.device_put(saved))
+        return state.replace(**jax.device_put(saved, self.checkpoint_tree(self.state_shardings)))
 
     def policy_variables(self, state: TrainerState) -> dict:
         """The online network's variables, as ``networks.apply_q`` and ``save_policy`` take them."""
@@ -307,19 +354,63 @@ class Trainer:
 
     def learn(self, learner: dqn.TrainState, buffer: replay.ReplayBuffer, key) -> tuple[dqn.TrainState, dict]:
         """``gradient_steps`` double-DQN updates on batches sampled from ``buffer``; metrics are
-        averaged over the updates."""
+        averaged over the updates. With several devices this runs inside ``shard_map``: ``buffer``
+        is this device's shard, each device samples ``batch_size / devices`` items of every batch
+        and the updates average over the devices."""
         config = self.config
+        local_batch_size = config.dqn.batch_size // config.devices
 
         def update(learner, step_key):
-            items = replay.replay_sample(buffer, step_key, config.dqn.batch_size)
+            items = replay.replay_sample(buffer, step_key, local_batch_size)
             batch = {**items, "obs": self.network_obs(items["obs"]), "next_obs": self.network_obs(items["next_obs"])}
             with jax.default_matmul_precision(config.network_matmul_precision):
-                return dqn.dqn_update(learner, batch, self.network, config.dqn)
+                return dqn.dqn_update(learner, batch, self.network, config.dqn, self.axis_name)
 
-        learner, metrics = jax.lax.scan(update, learner, jax.random.split(key, config.gradient_steps))
+        step_keys = jax.random.split(self._device_key(key), config.gradient_steps)
+        learner, metrics = jax.lax.scan(update, learner, step_keys)
         return learner, jax.tree.map(jnp.mean, metrics)
 
     # ------------------------------------------------------------------------------ internals
+    def _state_specs(self) -> TrainerState:
+        """How a TrainerState lies on the mesh: environments and replay data split over the
+        devices, everything else replicated."""
+        shapes = self.state_shapes()
+
+        def split(tree):
+            return jax.tree.map(lambda _: P(DEVICE_AXIS), tree)
+
+        return TrainerState(
+            env_state=split(shapes.env_state),
+            eval_start=split(shapes.eval_start),
+            learner=jax.tree.map(lambda _: P(), shapes.learner),
+            buffer=replay.ReplayBuffer(data=split(shapes.buffer.data), insert_index=P(), size=P()),
+            key=P(),
+            strikes=P(),
+            chunk=P(),
+        )
+
+    def _placed(self, state: TrainerState) -> TrainerState:
+        """``state`` laid out on the mesh. XLA hands empty arrays (MJX's zero-width fields) back
+        replicated whatever their sharding was asked to be; this puts them back, and moves nothing
+        else."""
+        if self.axis_name is None:
+            return state
+        return jax.device_put(state, self.state_shardings)
+
+    def _device_key(self, key):
+        """A key of this device's own (the key itself on one device)."""
+        if self.axis_name is None:
+            return key
+        return jax.random.fold_in(key, jax.lax.axis_index(self.axis_name))
+
+    def _total(self, tree):
+        """Sums over this device's environments added up over all devices."""
+        return tree if self.axis_name is None else jax.lax.psum(tree, self.axis_name)
+
+    def _gathered(self, tree):
+        """Per-environment arrays of this device's environments, joined over all devices."""
+        return tree if self.axis_name is None else jax.lax.all_gather(tree, self.axis_name, tiled=True)
+
     def _init_impl(self, key) -> TrainerState:
         config = self.config
         key, env_key, network_key = jax.random.split(key, 3)
@@ -357,7 +448,7 @@ class Trainer:
 
     def _chunk_impl(self, state: TrainerState) -> tuple[TrainerState, dict]:
         config = self.config
-        num_envs = config.num_envs
+        local_envs = config.num_envs // config.devices
         eval_variables = self.policy_variables(state)
         learn_metrics_shape = self._learn_metrics_shape(state)
 
@@ -373,7 +464,7 @@ class Trainer:
                 eval_q = self.q_values(eval_variables, eval_state.obs)
                 eval_actions = jnp.argmax(eval_q, axis=-1).astype(jnp.int32)
                 stepped = self.env.step(_concat(env_state, eval_state), jnp.concatenate([actions, eval_actions]))
-                next_env_state, next_eval_state = _split(stepped, num_envs)
+                next_env_state, next_eval_state = _split(stepped, local_envs)
                 item = {
                     "obs": env_state.obs,
                     "action": actions,
@@ -398,11 +489,13 @@ class Trainer:
                 return (next_env_state, next_eval_state, tracker), (item, episodes)
 
             (env_state, eval_state, tracker), (items, episodes) = jax.lax.scan(
-                strike, (state.env_state, eval_state, tracker), jax.random.split(strike_key, config.strikes_per_iteration)
+                strike,
+                (state.env_state, eval_state, tracker),
+                jax.random.split(self._device_key(strike_key), config.strikes_per_iteration),
             )
             items = jax.tree.map(lambda x: x.reshape((-1, *x.shape[2:])), items)
             buffer = replay.replay_add_batch(state.buffer, items)
-            strikes = state.strikes + num_envs * config.strikes_per_iteration
+            strikes = state.strikes + config.num_envs * config.strikes_per_iteration
             learning = strikes >= config.learning_starts
 
             def skip(learner, buffer, key):
@@ -411,7 +504,7 @@ class Trainer:
             learner, learn_metrics = jax.lax.cond(learning, self.learn, skip, state.learner, buffer, learn_key)
             state = state.replace(env_state=env_state, learner=learner, buffer=buffer, key=key, strikes=strikes)
             outputs = {
-                **jax.tree.map(jnp.sum, episodes),
+                **self._total(jax.tree.map(jnp.sum, episodes)),
                 **learn_metrics,
                 "learning": learning,
                 "epsilon": epsilon,
@@ -423,10 +516,10 @@ class Trainer:
             iteration, (state, state.eval_start, tracker), None, length=config.iterations_per_chunk
         )
         state = state.replace(chunk=state.chunk + 1)
-        return state, self._summarise(state, outputs, tracker, learn_metrics_shape)
+        return state, self._summarise(state, outputs, self._gathered(tracker), learn_metrics_shape)
 
     def _empty_tracker(self) -> dict:
-        n = self.config.eval_episodes
+        n = self.config.eval_episodes // self.config.devices
         return {
             "finished": jnp.zeros((n,), bool),
             "success": jnp.zeros((n,), bool),
