@@ -53,7 +53,8 @@ class EvaluationConfig:
     stay ``planner_margin`` inside the table edge so that waypoints keep the target's centre off
     the rim. ``planner_collision_weight`` 1 is the paper's cost (length + collision cost); with the
     scripted striker on the shipped scenes, 3 cut the average APD from 28 to 6 mm for a 9 % longer
-    path.
+    path. ``executable_fallback``: a policy that ranks its strikes plays its best executable one
+    (see ``_Episode.choose``).
     """
 
     goal_threshold: float = 0.05
@@ -63,6 +64,7 @@ class EvaluationConfig:
     planner_margin: float = 0.04
     planner_collision_weight: float = 1.0
     path_samples_per_strike: int = 8
+    executable_fallback: bool = True
     defaults: ObjectDefaults = ObjectDefaults()
 
     def env_config(self, task: str) -> EnvConfig:
@@ -215,10 +217,28 @@ class _Episode:
         self.trace = [self.start_target[:2]]
         self.strikes: list[dict] = []
         self.skipped = {"unreachable": 0, "blocked": 0}
+        self.fallbacks = 0
         self.out_of_bounds = False
 
+    def choose(self, policy: Policy, obs) -> int:
+        """The policy's action; with ``executable_fallback``, its best strike that can be executed.
+
+        The low-level striker never sees the obstacles, so its favourite strike may start on one;
+        a policy that ranks its strikes (``ranked_actions``) then gets its next best instead.
+        """
+        ranked = getattr(policy, "ranked_actions", None)
+        if not self.config.executable_fallback or ranked is None:
+            return int(policy(obs))
+        actions = ranked(obs)
+        for action in actions:
+            if self.env.plan_motion(action).status == "executed":
+                if action != actions[0]:
+                    self.fallbacks += 1
+                return action
+        return actions[0]
+
     def strike(self, policy: Policy, obs) -> StrikeOutcome:
-        action = int(policy(obs))
+        action = self.choose(policy, obs)
         outcome = self.env.step(action)
         samples = self.config.path_samples_per_strike
         path = outcome.target_path
@@ -259,6 +279,7 @@ class _Episode:
             "strikes": len(self.strikes),
             "unreachable_strikes": self.skipped["unreachable"],
             "blocked_strikes": self.skipped["blocked"],
+            "fallback_strikes": self.fallbacks,
             "max_obstacle_displacement": float(displacement.max()) if len(displacement) else 0.0,
             "path_length": float(np.linalg.norm(np.diff(trace, axis=0), axis=1).sum()),
             **extra,

@@ -43,11 +43,10 @@ class QPolicy:
         self.source = source
         network = networks.make_network(agent)
 
-        def greedy(variables, obs):
-            q_values, _ = networks.apply_q(network, variables, obs)
-            return jnp.argmax(q_values[0])
+        def q_values(variables, obs):
+            return networks.apply_q(network, variables, obs)[0][0]
 
-        self._greedy = jax.jit(greedy)
+        self._q_values = jax.jit(q_values)
 
     def _batch(self, obs):
         if self.agent == "lowlevel":
@@ -58,8 +57,13 @@ class QPolicy:
             "vector": jnp.asarray(obs["vector"], jnp.float32)[None],
         }
 
+    def ranked_actions(self, obs) -> list[int]:
+        """Every strike, best first (descending Q-value; ties to the lower index)."""
+        q = np.asarray(self._q_values(self.variables, self._batch(obs)))
+        return [int(a) for a in np.argsort(-q, kind="stable")]
+
     def __call__(self, obs) -> int:
-        return int(self._greedy(self.variables, self._batch(obs)))
+        return self.ranked_actions(obs)[0]
 
 
 def load_policy(checkpoint_path, agent: str) -> QPolicy:

@@ -392,3 +392,35 @@ def test_results_are_written_whole_or_not_at_all(tmp_path):
     assert list(tmp_path.iterdir()) == []
     evaluation.write_json(path, {"frameworks": {}})
     assert json.loads(path.read_text()) == {"frameworks": {}} and list(tmp_path.iterdir()) == [path]
+
+
+class _RankedPolicy:
+    """Always prefers pushing +x (action 0), then +y (action 4), then the rest."""
+
+    def ranked_actions(self, obs):
+        return [0, 4] + [a for a in range(16) if a not in (0, 4)]
+
+    def __call__(self, obs):
+        return 0
+
+
+def test_a_blocked_favourite_strike_falls_back_to_the_next_executable_one():
+    from mjx_strike.mujoco_env import MujocoStrikeEnv
+    from mjx_strike.scene import Obstacle, Scene
+
+    # A cube right behind the target's -x face: pushing +x would bring the tip down on it.
+    scene = Scene(
+        "blocked",
+        (0.1, 0.1, 0.03),
+        (0.0, 0.0, 0.0),
+        (0.15, 0.15, 0.0),
+        (Obstacle("cube", (0.04, 0.04, 0.04), (-0.085, 0.0, 0.0)),),
+    )
+    config = evaluation.EvaluationConfig()
+    env = MujocoStrikeEnv(scene, config.env_config("lowlevel"))
+    assert env.plan_motion(0).status == "blocked"
+    episode = evaluation._Episode(scene, env, config)
+    assert episode.choose(_RankedPolicy(), env.observe()) == 4
+    assert episode.fallbacks == 1
+    strict = evaluation._Episode(scene, env, evaluation.EvaluationConfig(executable_fallback=False))
+    assert strict.choose(_RankedPolicy(), env.observe()) == 0
