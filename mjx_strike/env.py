@@ -106,8 +106,38 @@ def quaternion_of_yaw(yaw):
     return jnp.stack([jnp.cos(half), zero, zero, jnp.sin(half)], -1)
 
 
-def wrap_angle(angle):
-    return (angle + jnp.pi) % (2 * jnp.pi) - jnp.pi
+def free_joint_qpos(pose, height):
+    """The 7 qpos of a free body resting flat on the table at ``pose`` (x, y, yaw)."""
+    return jnp.concatenate(
+        [jnp.asarray(pose[:2]), jnp.reshape(height / 2, (1,)), quaternion_of_yaw(pose[2])]
+    )
+
+
+def strike_outcome(config: "EnvConfig", target_before, target_after, target_z, obstacles_before, obstacles_after, goal):
+    """What one strike earned, shared by the MJX environment and its plain-MuJoCo twin.
+
+    Poses are (x, y, yaw); ``target_z`` is the target centre's height after the strike.
+    Returns a dict of reward, success, out_of_bounds, goal_distance and obstacle_displacement
+    (summed over obstacles).
+    """
+    distance_before = jnp.linalg.norm(target_before[:2] - goal[:2])
+    distance = jnp.linalg.norm(target_after[:2] - goal[:2])
+    fell = target_z < 0.0  # its centre below the table top: it left the table
+    out_of_bounds = jnp.any(jnp.abs(target_after[:2]) > TABLE_HALF_EXTENT) | fell
+    success = (distance < config.goal_threshold) & ~out_of_bounds
+    displacement = jnp.sum(jnp.linalg.norm(obstacles_after[:, :2] - obstacles_before[:, :2], axis=-1))
+    reward = config.distance_reward_scale * (distance_before - distance)
+    reward += jnp.where(success, config.goal_reward, 0.0)
+    reward -= jnp.where(out_of_bounds, config.out_of_bounds_penalty, 0.0)
+    if config.task == "global":
+        reward -= config.collision_penalty_scale * displacement
+    return {
+        "reward": reward,
+        "success": success,
+        "out_of_bounds": out_of_bounds,
+        "goal_distance": distance,
+        "obstacle_displacement": displacement,
+    }
 
 
 class StrikeEnv:
@@ -235,20 +265,16 @@ class StrikeEnv:
         idx = self.index
         qpos = jnp.asarray(self.mj_model.qpos0, jnp.float32)
         qpos = qpos.at[idx.target_qpos : idx.target_qpos + 7].set(
-            self._free_qpos(target_pose, params.target_size[2])
+            free_joint_qpos(target_pose, params.target_size[2])
         )
         for i, adr in enumerate(idx.obstacle_qpos):
             qpos = qpos.at[adr : adr + 7].set(
-                self._free_qpos(obstacle_poses[i], params.obstacle_size[i, 2])
+                free_joint_qpos(obstacle_poses[i], params.obstacle_size[i, 2])
             )
         home = jnp.asarray(model_lib.TIP_HOME) - jnp.asarray(self.mj_model.body("tip_body").pos)
         qpos = qpos.at[jnp.asarray(idx.drive_qpos)].set(home)
         # No forward pass needed: observations read qpos, and mjx.step starts with one.
         return mjx.make_data(self.mj_model).replace(qpos=qpos, ctrl=home)
-
-    @staticmethod
-    def _free_qpos(pose, height):
-        return jnp.concatenate([pose[:2], jnp.reshape(height / 2, (1,)), quaternion_of_yaw(pose[2])])
 
     def _tip_offset(self):
         return jnp.asarray(self.mj_model.body("tip_body").pos, jnp.float32)
@@ -398,20 +424,13 @@ class StrikeEnv:
         target, obstacles = self.object_poses(data)
 
         finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
-        distance_before = jnp.linalg.norm(before_target[:2] - state.goal[:2])
-        distance = jnp.linalg.norm(target[:2] - state.goal[:2])
-        success = distance < cfg.goal_threshold
-        target_z = data.qpos[self.index.target_qpos + 2]
-        fell = target_z < 0.0  # its centre below the table top: it left the table
-        out_of_bounds = jnp.any(jnp.abs(target[:2]) > TABLE_HALF_EXTENT) | fell
-        success = success & ~out_of_bounds
-        displacement = jnp.sum(jnp.linalg.norm(obstacles[:, :2] - before_obstacles[:, :2], axis=-1))
-
-        reward = cfg.distance_reward_scale * (distance_before - distance)
-        reward += jnp.where(success, cfg.goal_reward, 0.0)
-        reward -= jnp.where(out_of_bounds, cfg.out_of_bounds_penalty, 0.0)
-        if cfg.task == "global":
-            reward -= cfg.collision_penalty_scale * displacement
+        outcome = strike_outcome(
+            cfg, before_target, target, data.qpos[self.index.target_qpos + 2],
+            before_obstacles, obstacles, state.goal,
+        )
+        success, out_of_bounds = outcome["success"], outcome["out_of_bounds"]
+        distance, displacement = outcome["goal_distance"], outcome["obstacle_displacement"]
+        reward = outcome["reward"]
 
         strikes = state.info["strikes"] + 1
         terminal = success | out_of_bounds

@@ -30,7 +30,7 @@ import mujoco
 import numpy as np
 
 from mjx_strike import heightmap, kinematics, model as model_lib, strike as strike_lib
-from mjx_strike.env import EnvConfig, quaternion_of_yaw, yaw_of_quaternion
+from mjx_strike.env import EnvConfig, free_joint_qpos, strike_outcome, yaw_of_quaternion
 from mjx_strike.scene import TABLE_HALF_EXTENT, Scene, SceneError
 
 
@@ -274,8 +274,7 @@ class MujocoStrikeEnv:
 
     @staticmethod
     def _free_qpos(pose, height) -> np.ndarray:
-        quaternion = np.asarray(quaternion_of_yaw(np.float32(pose[2])), float)
-        return np.concatenate([[pose[0], pose[1], height / 2], quaternion])
+        return np.asarray(free_joint_qpos(np.asarray(pose, np.float32), np.float32(height)), float)
 
     def _obstacle_qpos(self, slot: int) -> np.ndarray:
         height = self.params.obstacle_size[slot, 2]
@@ -439,20 +438,15 @@ class MujocoStrikeEnv:
         return self._outcome(action, motion, before_target, before_obstacles, np.array(target_path))
 
     def _outcome(self, action, motion, before_target, before_obstacles, target_path) -> StrikeOutcome:
-        """Reward, success and out-of-bounds exactly as ``StrikeEnv.step_one`` computes them."""
-        cfg = self.config
+        """Reward, success and out-of-bounds through ``env.strike_outcome``, as in MJX."""
         target, obstacles = self.object_poses()
         displacement = np.linalg.norm(obstacles[:, :2] - before_obstacles[:, :2], axis=1)
-        distance_before = float(np.linalg.norm(before_target[:2] - self.goal[:2]))
-        distance = float(np.linalg.norm(target[:2] - self.goal[:2]))
-        target_z = self.data.qpos[self.index.target_qpos + 2]
-        out_of_bounds = bool(np.any(np.abs(target[:2]) > TABLE_HALF_EXTENT) or target_z < 0.0)
-        success = distance < cfg.goal_threshold and not out_of_bounds
-        reward = cfg.distance_reward_scale * (distance_before - distance)
-        reward += cfg.goal_reward if success else 0.0
-        reward -= cfg.out_of_bounds_penalty if out_of_bounds else 0.0
-        if cfg.task == "global":
-            reward -= cfg.collision_penalty_scale * float(displacement.sum())
+        result = strike_outcome(
+            self.config, before_target, target, self.data.qpos[self.index.target_qpos + 2],
+            before_obstacles, obstacles, self.goal,
+        )
+        reward, distance = float(result["reward"]), float(result["goal_distance"])
+        success, out_of_bounds = bool(result["success"]), bool(result["out_of_bounds"])
         return StrikeOutcome(
             action=action,
             status=motion.status,
