@@ -2,6 +2,7 @@
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from mjx_strike import evaluation
@@ -23,5 +24,8 @@ def test_astar_with_the_shipped_lowlevel_policy_solves_the_shipped_scenes():
 
 @pytest.mark.parametrize("path, agent", [(LOWLEVEL, "lowlevel"), (GLOBAL, "global")])
 def test_shipped_checkpoints_fit_their_networks(path, agent):
+    # Loading checks every parameter's shape against the agent's network; then it must act.
     policy = load_policy(path, agent)
-    assert policy.agent == agent
+    vector = np.array([0.0, 0.0, 0.0, 0.1, 0.1, 0.0], np.float32)
+    obs = vector if agent == "lowlevel" else {"heightmap": np.zeros((224, 224, 1), np.float32), "vector": vector}
+    assert 0 <= policy(obs) < 16
