@@ -15,6 +15,8 @@ and writes nothing.
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import math
 import os
 import subprocess
 import sys
@@ -62,9 +64,24 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument(
         "--collision-weight",
         type=float,
-        default=1.0,
-        help="weight of the planner's collision cost against path length (default 1, the paper's)",
+        default=None,
+        help="weight of the planner's collision cost against path length (default 10; the "
+        "paper's is 1)",
     )
+    parser.add_argument(
+        "--planner-clearance",
+        type=float,
+        default=None,
+        metavar="METRES",
+        help="added to every collision radius of the planner (default 0.015; the paper's is 0)",
+    )
+    physics = parser.add_argument_group(
+        "physics", "set on every scene evaluated, replacing what the scenes give (for example to "
+        "test outside the training ranges: friction 0.5 to 1.1, target 0.1 to 0.4 kg)"
+    )
+    physics.add_argument("--friction", type=float, help="sliding friction of the objects")
+    physics.add_argument("--target-mass", type=float, metavar="KG")
+    physics.add_argument("--obstacle-mass", type=float, metavar="KG")
     parser.add_argument(
         "--json",
         type=Path,
@@ -128,6 +145,23 @@ def load_scenes(args):
     return shipped[:count]
 
 
+def with_physics(scenes, args):
+    """The scenes with the physics flags given set on each."""
+    values = {name: getattr(args, name) for name in ("friction", "target_mass", "obstacle_mass")}
+    for name, value in values.items():
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise BadInput(f"--{name.replace('_', '-')} must be a finite number > 0, got {value}")
+    obstacle_mass = values.pop("obstacle_mass")
+
+    def changed(scene):
+        fields = {name: value for name, value in values.items() if value is not None}
+        if obstacle_mass is not None:
+            fields["obstacles"] = tuple(dataclasses.replace(o, mass=obstacle_mass) for o in scene.obstacles)
+        return dataclasses.replace(scene, **fields)
+
+    return [changed(scene) for scene in scenes]
+
+
 def load_policies(args) -> tuple[dict, list[str]]:
     from mjx_strike import evaluation, policies
     from mjx_strike.checkpoint import CheckpointError
@@ -159,15 +193,27 @@ def load_policies(args) -> tuple[dict, list[str]]:
     return chosen, notes
 
 
+def evaluation_config(evaluation, args):
+    """The EvaluationConfig of the command line: its defaults, with the planner flags given."""
+    config = evaluation.EvaluationConfig()
+    for flag, field in (("collision_weight", "planner_collision_weight"), ("planner_clearance", "planner_clearance")):
+        value = getattr(args, flag)
+        if value is None:
+            continue
+        if not (math.isfinite(value) and value >= 0):
+            raise BadInput(f"--{flag.replace('_', '-')} must be a finite number >= 0, got {value}")
+        config = dataclasses.replace(config, **{field: value})
+    return config
+
+
 def run(args) -> int:
     video_backend, tried = choose_gl_backend() if args.video is not None else (None, [])
     from mjx_strike import evaluation
     from mjx_strike.scene import SceneError
 
     try:
-        if not args.collision_weight >= 0:
-            raise BadInput(f"--collision-weight must be >= 0, got {args.collision_weight}")
-        scenes = load_scenes(args)
+        config = evaluation_config(evaluation, args)
+        scenes = with_physics(load_scenes(args), args)
         evaluation.check_scenes(scenes)
         chosen, notes = load_policies(args)
         video_scene = None
@@ -190,7 +236,6 @@ def run(args) -> int:
     for note in notes:
         print(f"note: {note}")
 
-    config = evaluation.EvaluationConfig(planner_collision_weight=args.collision_weight)
     results = evaluation.evaluate(
         scenes, chosen, config, progress=not args.no_progress, frame_hooks=recorders
     )

@@ -51,9 +51,18 @@ class EvaluationConfig:
     ``strikes_per_waypoint`` is the authors' limit; ``global_max_strikes`` gives the global agent
     about 2.5 times the strikes of a straight push along the table's diagonal. The planner's nodes
     stay ``planner_margin`` inside the table edge so that waypoints keep the target's centre off
-    the rim. ``planner_collision_weight`` 1 is the paper's cost (length + collision cost); with the
-    scripted striker on the shipped scenes, 3 cut the average APD from 28 to 6 mm for a 9 % longer
-    path. ``executable_fallback``: a policy that ranks its strikes plays its best executable one
+    the rim.
+
+    The planner's cost departs from the paper's in two settings, both measured with the shipped
+    low-level striker (README, results): ``planner_clearance`` is added to every collision
+    radius, room for the striker's tracking error (on the shipped scenes the executed paths came
+    up to 2 cm closer to the obstacles than the planned ones, and a waypoint counts as reached
+    within 5 cm of it);
+    ``planner_collision_weight`` weighs the collision cost against path length, and at 10 the
+    planner leaves the collision radii wherever a detour exists instead of trading a centimetre
+    of penetration for a centimetre of path. The paper's planner is ``planner_clearance=0``,
+    ``planner_collision_weight=1`` (``evaluate.py --planner-clearance 0 --collision-weight 1``).
+    ``executable_fallback``: a policy that ranks its strikes plays its best executable one
     (see ``_Episode.choose``).
     """
 
@@ -62,7 +71,8 @@ class EvaluationConfig:
     global_max_strikes: int = 40
     planner_step: float = 0.05
     planner_margin: float = 0.04
-    planner_collision_weight: float = 1.0
+    planner_collision_weight: float = 10.0
+    planner_clearance: float = 0.015
     path_samples_per_strike: int = 8
     executable_fallback: bool = True
     defaults: ObjectDefaults = ObjectDefaults()
@@ -74,12 +84,13 @@ class EvaluationConfig:
 # ----------------------------------------------------------------------------- planning
 
 
-def collision_model(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
-    """Obstacle centroids [M, 2] and collision radii [M] (DESIGN.md section 3) of a scene."""
+def collision_model(scene: Scene, clearance: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Obstacle centroids [M, 2] and collision radii [M] (DESIGN.md section 3) of a scene, each
+    radius widened by ``clearance``."""
     target_reach = scene_lib.max_boundary_distance(TARGET_SHAPE, scene.target_size)
     centers = np.array([obstacle.pose[:2] for obstacle in scene.obstacles]).reshape(-1, 2)
     reaches = [scene_lib.max_boundary_distance(o.shape, o.size) for o in scene.obstacles]
-    return centers, astar.collision_radius(np.asarray(reaches, float), target_reach)
+    return centers, astar.collision_radius(np.asarray(reaches, float), target_reach) + clearance
 
 
 def _segment_distances(start, end, points) -> np.ndarray:
@@ -98,7 +109,7 @@ def straight_path_blocked(scene: Scene) -> bool:
 
 
 def plan_path(scene: Scene, config: EvaluationConfig = EvaluationConfig()) -> astar.Plan:
-    centers, radii = collision_model(scene)
+    centers, radii = collision_model(scene, config.planner_clearance)
     return astar.plan(
         scene.target_pose[:2],
         scene.goal[:2],

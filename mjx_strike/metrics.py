@@ -209,7 +209,8 @@ def summarize(per_scene, confidence=0.95, disturbance_threshold=0.01):
     ``disturbance_threshold``, default 1 cm). Means run over all scenes, failed ones included.
     Any other key that holds a real number (not a bool) in every record, such as a planning
     time or a path length, is averaged into ``mean_<key>`` with its interval; other extra keys
-    (a scene name) are ignored.
+    (a scene name) are ignored. Intervals of quantities that are never negative in the records
+    are clipped at 0.
     """
     records = list(per_scene)
     if not records:
@@ -225,7 +226,10 @@ def summarize(per_scene, confidence=0.95, disturbance_threshold=0.01):
         summary[f"{name}_ci"] = wilson_interval(count, n, confidence)
 
     def add_mean(name, key):
-        mean, low, high = mean_interval([record[key] for record in records], confidence)
+        values = [record[key] for record in records]
+        mean, low, high = mean_interval(values, confidence)
+        if min(values) >= 0:
+            low = max(low, 0.0)  # a quantity that cannot be negative: clip its interval at 0
         summary[name] = mean
         summary[f"{name}_ci"] = (low, high)
 

@@ -105,6 +105,25 @@ def test_loaded_policies_act_greedily_and_refuse_the_wrong_file(policy_files, tm
         policies.load_policy(missing, "global")
 
 
+def test_planner_clearance_widens_the_collision_radii_and_the_detour():
+    scene = load_scenes(evaluation.SCENES_PATH)[2]  # start and goal outside the radii
+    centers, radii = evaluation.collision_model(scene)
+    _, widened = evaluation.collision_model(scene, clearance=0.02)
+    np.testing.assert_allclose(widened, radii + 0.02)
+    paper = evaluation.EvaluationConfig(planner_collision_weight=1.0, planner_clearance=0.0)
+    ours = evaluation.EvaluationConfig()
+
+    def closest_approach(config):
+        # The planned path, sampled every millimetre, against the radii of the paper's cost.
+        path = evaluation.plan_path(scene, config).path
+        points = np.concatenate([np.linspace(a, b, 50) for a, b in zip(path[:-1], path[1:])])
+        return np.min(np.linalg.norm(points[:, None] - centers[None], axis=-1) - radii[None])
+
+    # The paper's cost cuts into a collision radius of this scene; ours keeps out of them.
+    assert closest_approach(paper) < -0.01
+    assert closest_approach(ours) > -1e-3
+
+
 def test_astar_episode_record():
     scene = load_scenes(evaluation.SCENES_PATH)[0]
     record = evaluation.run_astar_lowlevel(scene, policies.scripted_lowlevel_policy)
@@ -383,6 +402,9 @@ def test_other_bad_arguments_exit_2(tmp_path, capsys):
         ["--frameworks", "global_rl", "--policy", "scripted", "--json", str(results_path)]
     )
     _assert_refused(code, capsys, results_path, "nothing to run")
+    for flag, value in (("--collision-weight", "-1"), ("--planner-clearance", "nan")):
+        code = evaluate_cli.main(["--scenes", "1", "--policy", "scripted", flag, value, "--json", str(results_path)])
+        _assert_refused(code, capsys, results_path, f"{flag} must be a finite number >= 0")
 
 
 def test_results_are_written_whole_or_not_at_all(tmp_path):

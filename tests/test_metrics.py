@@ -120,6 +120,9 @@ def test_summarize_on_a_hand_made_list():
         low, high = summary[f"{name}_ci"]
         assert low <= summary[name] <= high
     assert summarize(records, disturbance_threshold=0.001)["disturbed_fraction"] == 0.75
+    # APD 0, 0.004, 0.05, 0.006: the t interval would reach below 0, which APD cannot.
+    assert mean_interval([0.0, 0.004, 0.05, 0.006])[1] < 0
+    assert summary["avg_apd_ci"][0] == 0.0
 
 
 def test_summarize_refuses_incomplete_or_bad_records():

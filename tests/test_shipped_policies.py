@@ -18,8 +18,11 @@ def test_astar_with_the_shipped_lowlevel_policy_solves_the_shipped_scenes():
     policy = load_policy(LOWLEVEL, "lowlevel")
     scenes = load_scenes(evaluation.SCENES_PATH)[:12]
     records = [evaluation.run_astar_lowlevel(scene, policy) for scene in scenes]
-    failures = [(r["name"], r.get("stop_reason")) for r in records if not r["success"]]
+    failures = [(r["name"], r["reason"]) for r in records if not r["success"]]
     assert sum(r["success"] for r in records) >= 11, failures
+    # The paper's Table I figure for A* + low-level RL, which the default planner beats.
+    average_apd = np.mean([r["apd"] for r in records])
+    assert average_apd <= 6.06e-3, [(r["name"], round(r["apd"], 4)) for r in records]
 
 
 @pytest.mark.parametrize("path, agent", [(LOWLEVEL, "lowlevel"), (GLOBAL, "global")])
