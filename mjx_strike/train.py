@@ -191,11 +191,12 @@ def default_config(agent: str) -> TrainConfig:
     """The defaults of ``train.py`` for ``agent``.
 
     The paper gives the discount (0.9), tau (0.005) and the global agent's budget (183,000
-    strikes); the rest was chosen for 2048 environments on one GPU. There, one batched strike took
-    about 65 ms (low-level) and 0.5 s (global), and a chunk of 30,720 strikes with learning 1.5 s
-    and 14.6 s: the low-level agent passed 95 % evaluation success after one chunk with 128 updates
-    per iteration, the global agent after three with 32. The gradient steps per iteration trade
-    learning per strike against strikes per second.
+    strikes); the rest was chosen for 2048 environments on one GPU, where the gradient steps per
+    iteration trade learning per strike against strikes per second. Measured on one H200 (README,
+    results): the low-level agent at 64 steps passed 90 % evaluation success at 61,440 strikes,
+    43 s into the run, training at 0.80 of rollout-only strikes/s; the global agent at 16 steps
+    reached 97.7 % at 122,880 strikes and trained at 0.70 of rollout-only strikes/s (at 32 steps,
+    on an H100: 97.3 % and 0.54).
     """
     if agent == "lowlevel":
         return TrainConfig(
@@ -208,7 +209,7 @@ def default_config(agent: str) -> TrainConfig:
         return TrainConfig(
             agent=agent,
             total_strikes=PAPER_BUDGET_STRIKES["global"],
-            gradient_steps=32,
+            gradient_steps=16,
             dqn=dqn.DQNConfig(epsilon_decay_steps=90_000),
         )
     raise ValueError(f"unknown agent {agent!r}; expected one of {networks.AGENTS}")
