@@ -53,6 +53,12 @@ SETTINGS = (
     ("--learning-starts", "learning_starts", int, "training strikes before the first update"),
     ("--eval-episodes", "eval_episodes", int, "fixed evaluation episodes"),
     ("--max-strikes", "max_strikes", int, "strike limit of an episode"),
+    (
+        "--collision-penalty",
+        "collision_penalty",
+        float,
+        "global agent: reward lost per metre the obstacles move in a strike",
+    ),
     ("--learning-rate", "dqn.learning_rate", float, "Adam learning rate"),
     ("--discount", "dqn.discount", float, "discount factor; the paper used 0.9 and mentions 0"),
     ("--tau", "dqn.tau", float, "soft target update rate, the paper's"),

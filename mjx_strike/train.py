@@ -86,6 +86,8 @@ class TrainConfig:
     eval_episodes: int = 256
     eval_seed: int = 20_240_917
     max_strikes: int = 15
+    # The global agent's penalty per metre of summed obstacle displacement in a strike.
+    collision_penalty: float = EnvConfig.collision_penalty_scale
     # The networks may use faster matrix products than the physics, which needs full float32
     # (DESIGN.md, section 6): TF32 on GPUs, no difference on CPUs.
     network_matmul_precision: str = "tensorfloat32"
@@ -103,7 +105,12 @@ class TrainConfig:
 
     def env_config(self) -> EnvConfig:
         # The global agent's observations leave out the height map; it is rendered where needed.
-        return EnvConfig(task=self.agent, max_strikes=self.max_strikes, render_heightmap=False)
+        return EnvConfig(
+            task=self.agent,
+            max_strikes=self.max_strikes,
+            collision_penalty_scale=self.collision_penalty,
+            render_heightmap=False,
+        )
 
     def validate(self) -> None:
         """Raise ValueError naming the first impossible setting."""
@@ -126,6 +133,8 @@ class TrainConfig:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
         if self.learning_starts < 0:
             raise ValueError(f"learning_starts must be >= 0, got {self.learning_starts}")
+        if not (math.isfinite(self.collision_penalty) and self.collision_penalty >= 0):
+            raise ValueError(f"collision_penalty must be a finite number >= 0, got {self.collision_penalty}")
         inserted = self.num_envs * self.strikes_per_iteration
         if self.buffer_size < inserted:
             raise ValueError(

@@ -17,6 +17,7 @@ import pytest
 from mjx_strike import checkpoint as ckpt
 from mjx_strike import heightmap, replay, training_log
 from mjx_strike.dqn import DQNConfig, create_train_state
+from mjx_strike.env import EnvConfig
 from mjx_strike.networks import init_network
 from mjx_strike.train import ONE_SHOT_COMPILER_OPTIONS, TrainConfig, make_train
 
@@ -89,6 +90,7 @@ def assert_trees_equal(a, b):
         (dict(iterations_per_chunk=2), "shorter than max_strikes 3"),
         (dict(dqn=DQNConfig(discount=1.5)), "discount must be in [0, 1]"),
         (dict(dqn=DQNConfig(tau=0.0)), "tau must be in (0, 1]"),
+        (dict(collision_penalty=-1.0), "collision_penalty must be a finite number >= 0"),
     ],
 )
 def test_impossible_configs_are_refused(change, message):
@@ -99,6 +101,15 @@ def test_impossible_configs_are_refused(change, message):
 
 def test_config_round_trips_through_a_dict():
     assert TrainConfig.from_dict(TINY.to_dict()) == TINY
+
+
+def test_collision_penalty_reaches_the_environment_and_older_configs_load():
+    config = dataclasses.replace(TINY, agent="global", collision_penalty=1000.0)
+    assert config.env_config().collision_penalty_scale == 1000.0
+    # Checkpoints written before the setting existed hold configs without it: the default applies.
+    older = TINY.to_dict()
+    del older["collision_penalty"]
+    assert TrainConfig.from_dict(older).collision_penalty == EnvConfig().collision_penalty_scale
 
 
 def test_chunks_count_strikes_updates_and_evaluation(trained):
