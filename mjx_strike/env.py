@@ -412,7 +412,6 @@ class StrikeEnv:
                 "episode_strikes": jnp.zeros((), jnp.int32),
                 "episode_success": false,
                 "nonfinite_count": jnp.zeros((), jnp.int32),
-                "start_obstacles": obstacles,
             },
         )
 
@@ -490,6 +489,5 @@ class StrikeEnv:
                 "key": key,
                 "strikes": pick(fresh.info["strikes"], state.info["strikes"]),
                 "episode_return": pick(fresh.info["episode_return"], state.info["episode_return"]),
-                "start_obstacles": pick(fresh.info["start_obstacles"], state.info["start_obstacles"]),
             },
         )

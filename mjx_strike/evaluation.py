@@ -31,7 +31,7 @@ from tqdm import tqdm
 
 from mjx_strike import astar, metrics, scene as scene_lib
 from mjx_strike.env import EnvConfig
-from mjx_strike.mujoco_env import MujocoStrikeEnv, ObjectDefaults, StrikeOutcome, scene_to_params
+from mjx_strike.mujoco_env import ArmMotion, MujocoStrikeEnv, ObjectDefaults, StrikeOutcome, scene_to_params
 from mjx_strike.scene import TABLE_HALF_EXTENT, TARGET_SHAPE, Obstacle, Scene, SceneError
 
 FRAMEWORKS = ("astar_lowlevel", "global_rl")
@@ -231,26 +231,28 @@ class _Episode:
         self.fallbacks = 0
         self.out_of_bounds = False
 
-    def choose(self, policy: Policy, obs) -> int:
-        """The policy's action; with ``executable_fallback``, its best strike that can be executed.
+    def choose(self, policy: Policy, obs) -> tuple[int, ArmMotion | None]:
+        """The policy's action, and its motion where that was planned to choose it; with
+        ``executable_fallback``, its best strike that can be executed.
 
         The low-level striker never sees the obstacles, so its favourite strike may start on one;
         a policy that ranks its strikes (``ranked_actions``) then gets its next best instead.
         """
         ranked = getattr(policy, "ranked_actions", None)
         if not self.config.executable_fallback or ranked is None:
-            return int(policy(obs))
+            return int(policy(obs)), None
         actions = ranked(obs)
         for action in actions:
-            if self.env.plan_motion(action).status == "executed":
+            motion = self.env.plan_motion(action)
+            if motion.status == "executed":
                 if action != actions[0]:
                     self.fallbacks += 1
-                return action
-        return actions[0]
+                return action, motion
+        return actions[0], None
 
     def strike(self, policy: Policy, obs) -> StrikeOutcome:
-        action = self.choose(policy, obs)
-        outcome = self.env.step(action)
+        action, motion = self.choose(policy, obs)
+        outcome = self.env.step(action, motion)
         samples = self.config.path_samples_per_strike
         path = outcome.target_path
         picked = np.unique(np.linspace(0, len(path) - 1, samples + 1).round().astype(int))[1:]

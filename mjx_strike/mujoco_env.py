@@ -143,6 +143,7 @@ def _decode_strike(target_pose, target_size, action, config, timestep):
 _decode_strike_jit = jax.jit(_decode_strike, static_argnums=(3, 4))
 _tip_ik_jit = jax.jit(kinematics.tip_inverse_kinematics)
 _render_heightmap_jit = jax.jit(heightmap.render_heightmap, static_argnames=("resolution", "half_extent"))
+_tip_start_blocked_jit = jax.jit(strike_lib.tip_start_blocked, static_argnums=(5,))
 
 
 IK_CHUNK = 256
@@ -354,7 +355,7 @@ class MujocoStrikeEnv:
         _, poses = self.object_poses()
         present = np.asarray(self.params.obstacle_present)
         kinds = np.asarray(self.params.obstacle_kind)[present]
-        blocked = strike_lib.tip_start_blocked(
+        blocked = _tip_start_blocked_jit(
             jnp.asarray(tip, jnp.float32),
             jnp.asarray(kinds == model_lib.KIND_CYLINDER),
             jnp.asarray(poses, jnp.float32),
@@ -411,14 +412,16 @@ class MujocoStrikeEnv:
             stroke_start=len(lead_in),
         )
 
-    def step(self, action: int) -> StrikeOutcome:
-        """Execute strike ``action`` (0..15) and return what it did."""
+    def step(self, action: int, motion: ArmMotion | None = None) -> StrikeOutcome:
+        """Execute strike ``action`` (0..15) and return what it did. ``motion``: what
+        ``plan_motion(action)`` returned since the last strike, for a caller that has it already."""
         action = int(action)
         if not 0 <= action < strike_lib.NUM_ACTIONS:
             raise ValueError(f"action must be in [0, {strike_lib.NUM_ACTIONS}), got {action}")
         idx = self.index
         before_target, before_obstacles = self.object_poses()
-        motion = self.plan_motion(action)
+        if motion is None:
+            motion = self.plan_motion(action)
         target_path = [before_target[:2].copy()]
         if motion.status == "executed":
             path = motion.joint_path
@@ -451,7 +454,7 @@ class MujocoStrikeEnv:
             action=action,
             status=motion.status,
             blocking_obstacle=motion.blocking_obstacle,
-            reward=float(reward),
+            reward=reward,
             success=success,
             out_of_bounds=out_of_bounds,
             goal_distance=distance,

@@ -426,23 +426,15 @@ class _RankedPolicy:
         return 0
 
 
-def test_a_blocked_favourite_strike_falls_back_to_the_next_executable_one():
+def test_a_blocked_favourite_strike_falls_back_to_the_next_executable_one(blocked_scene):
     from mjx_strike.mujoco_env import MujocoStrikeEnv
-    from mjx_strike.scene import Obstacle, Scene
 
-    # A cube right behind the target's -x face: pushing +x would bring the tip down on it.
-    scene = Scene(
-        "blocked",
-        (0.1, 0.1, 0.03),
-        (0.0, 0.0, 0.0),
-        (0.15, 0.15, 0.0),
-        (Obstacle("cube", (0.04, 0.04, 0.04), (-0.085, 0.0, 0.0)),),
-    )
+    scene = blocked_scene
     config = evaluation.EvaluationConfig()
     env = MujocoStrikeEnv(scene, config.env_config("lowlevel"))
     assert env.plan_motion(0).status == "blocked"
     episode = evaluation._Episode(scene, env, config)
-    assert episode.choose(_RankedPolicy(), env.observe()) == 4
+    assert episode.choose(_RankedPolicy(), env.observe())[0] == 4
     assert episode.fallbacks == 1
     strict = evaluation._Episode(scene, env, evaluation.EvaluationConfig(executable_fallback=False))
-    assert strict.choose(_RankedPolicy(), env.observe()) == 0
+    assert strict.choose(_RankedPolicy(), env.observe())[0] == 0

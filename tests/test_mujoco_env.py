@@ -25,17 +25,9 @@ CLUTTERED = Scene(
     friction=0.8,
     target_mass=0.3,
 )
-# A cube right behind the target's -x face: pushing +x would bring the tip down on it.
-BLOCKED = Scene(
-    "blocked",
-    (0.10, 0.10, 0.03),
-    (0.0, 0.0, 0.0),
-    (0.15, 0.0, 0.0),
-    (Obstacle("cube", (0.05, 0.05, 0.04), (-0.085, 0.0, 0.0)),),
-)
 
 
-def test_scene_to_params_fills_defaults_and_kinds():
+def test_scene_to_params_fills_defaults_and_kinds(blocked_scene):
     params, target, obstacles = scene_to_params(CLUTTERED)
     np.testing.assert_allclose(params.target_size, CLUTTERED.target_size)
     assert float(params.friction) == 0.8 and float(params.target_mass) == 0.3
@@ -50,11 +42,11 @@ def test_scene_to_params_fills_defaults_and_kinds():
     assert float(params.friction) == 1.1 and float(params.target_mass) == 0.2
     assert params.obstacle_size.shape == (0, 3)
 
-    params, _, _ = scene_to_params(BLOCKED, ObjectDefaults(obstacle_mass=0.05))
+    params, _, _ = scene_to_params(blocked_scene, ObjectDefaults(obstacle_mass=0.05))
     np.testing.assert_array_equal(params.obstacle_present, [True, False])
     assert float(params.obstacle_mass[0]) == 0.05
 
-    crowded = Scene("crowded", FREE.target_size, FREE.target_pose, FREE.goal, (BLOCKED.obstacles[0],) * 3)
+    crowded = Scene("crowded", FREE.target_size, FREE.target_pose, FREE.goal, (blocked_scene.obstacles[0],) * 3)
     with pytest.raises(SceneError, match="scene 'crowded': obstacles: 3 obstacles"):
         scene_to_params(crowded)
 
@@ -120,12 +112,12 @@ def test_a_strike_pushes_the_target_and_scores_like_mjx():
     assert stroke_error.mean() < 3e-3
 
 
-def test_strikes_into_obstacles_are_refused_and_change_nothing():
-    env = MujocoStrikeEnv(BLOCKED)
+def test_strikes_into_obstacles_are_refused_and_change_nothing(blocked_scene):
+    env = MujocoStrikeEnv(blocked_scene)
     outcome = env.step(0)
     assert outcome.status == "blocked" and outcome.blocking_obstacle == 0
     assert outcome.substeps == 0 and outcome.reward == 0.0 and env.strikes == 1
-    np.testing.assert_allclose(outcome.target_pose, BLOCKED.target_pose, atol=1e-6)
+    np.testing.assert_allclose(outcome.target_pose, blocked_scene.target_pose, atol=1e-6)
     with pytest.raises(ValueError, match="action"):
         env.step(16)
 
