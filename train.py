@@ -82,7 +82,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="train.py", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--agent", choices=AGENTS, help="which striker to train")
-    parser.add_argument("--seed", type=int, default=0, help="training seed")
+    parser.add_argument("--seed", type=int, default=None, help="training seed (default 0; on --resume, the checkpoint's)")
     parser.add_argument("--out", help="output directory")
     parser.add_argument("--resume", action="store_true", help="continue from --out/checkpoint.msgpack")
     parser.add_argument(
@@ -165,6 +165,11 @@ def prepare(args):
             resumed = checkpoint_lib.load_checkpoint(paths["checkpoint"])
         except checkpoint_lib.CheckpointError as error:
             raise UsageError(f"cannot resume: {error}") from None
+        if args.seed is not None and args.seed != resumed.metadata.get("seed"):
+            raise UsageError(
+                f"cannot resume: {paths['checkpoint']} was trained with seed {resumed.metadata.get('seed')}, "
+                f"not --seed {args.seed}"
+            )
         if agent is not None and agent != resumed.agent:
             raise UsageError(
                 f"cannot resume: {paths['checkpoint']} is a checkpoint of the {resumed.agent!r} agent, "
@@ -200,9 +205,6 @@ def check_fits(trainer, resumed) -> None:
 
 def chunk_record(metrics, **extra) -> dict:
     record = {name: training_log.json_number(value.item()) for name, value in metrics.items()}
-    if not metrics["learning_iterations"]:
-        for name in ("loss", "q_mean", "target_mean", "grad_norm", "valid_fraction"):
-            record[name] = None
     record.update(extra)
     return record
 
@@ -248,7 +250,7 @@ def main(argv=None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exit_request:
         return exit_request.code
-    # MJX runs in float32; TF32 matrix products on GPUs break its physics (DESIGN.md, section 6).
+    # MJX runs in float32; TF32 matrix products on GPUs break its physics.
     jax.config.update("jax_default_matmul_precision", "highest")
     try:
         config, resumed, paths = prepare(args)
@@ -261,7 +263,7 @@ def main(argv=None) -> int:
     from tqdm import tqdm
 
     agent = config.agent
-    metadata = dict(resumed.metadata) if resumed else {"seed": args.seed}
+    metadata = dict(resumed.metadata) if resumed else {"seed": 0 if args.seed is None else args.seed}
     wall_offset = metadata.get("wall_s", 0.0)
 
     def wall() -> float:

@@ -17,7 +17,6 @@ import sys
 import time
 
 import jax
-import jax.numpy as jnp
 from mujoco import mjx
 
 from mjx_strike import EnvConfig, StrikeEnv, random_policy, rollout

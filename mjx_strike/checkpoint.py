@@ -16,8 +16,6 @@ moved into place with ``os.replace``: a reader never sees half a file.
 from __future__ import annotations
 
 import dataclasses
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +24,7 @@ import numpy as np
 from flax import serialization
 
 from mjx_strike import networks
+from mjx_strike.files import atomic_path
 
 FORMAT_VERSION = 1
 CHECKPOINT_KIND = "mjx_strike.checkpoint"
@@ -89,18 +88,8 @@ def unflatten_like(arrays: dict[str, np.ndarray], template, path) -> Any:
 
 
 def _write_atomic(path: Path, payload: bytes) -> None:
-    path = Path(path)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(handle, "wb") as f:
-            f.write(payload)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(temporary, path)
-    except BaseException:
-        if os.path.exists(temporary):
-            os.unlink(temporary)
-        raise
+    with atomic_path(path) as temporary:
+        temporary.write_bytes(payload)
 
 
 def _read(path: Path, kind: str) -> dict:

@@ -171,11 +171,12 @@ def dqn_loss(params, batch_stats, batch: dict, targets, network, huber_delta: fl
     (this shard's share of it with `axis_name`, see `masked_huber_loss`).
 
     Returns (loss, (new_batch_stats, q_taken)). BatchNorm runs in training mode
-    with statistics of the valid items only (of all items when none is valid,
-    which only happens for an all-dummy batch).
+    with statistics of the valid items only (of all items when none of this
+    device's items is valid: its statistics are this device's own, and an empty
+    mask would make them NaN).
     """
-    valid = jnp.asarray(batch.get("valid", jnp.ones_like(batch["reward"], bool)), bool)
-    stats_mask = valid | (batch_total(valid, axis_name) == 0)
+    valid = jnp.asarray(batch["valid"], bool)
+    stats_mask = valid | ~jnp.any(valid)
     q, new_batch_stats = apply_q(
         network, network_variables(params, batch_stats), batch["obs"], train=True, mask=stats_mask
     )

@@ -15,13 +15,10 @@ and 1e-4 rad: ten of its twelve straight paths are blocked.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import json
 import math
-import os
 import shutil
-import tempfile
 import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -31,6 +28,7 @@ from tqdm import tqdm
 
 from mjx_strike import astar, metrics, scene as scene_lib
 from mjx_strike.env import EnvConfig
+from mjx_strike.files import atomic_path
 from mjx_strike.mujoco_env import ArmMotion, MujocoStrikeEnv, ObjectDefaults, StrikeOutcome, scene_to_params
 from mjx_strike.scene import TABLE_HALF_EXTENT, TARGET_SHAPE, Obstacle, Scene, SceneError
 
@@ -85,7 +83,7 @@ class EvaluationConfig:
 
 
 def collision_model(scene: Scene, clearance: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-    """Obstacle centroids [M, 2] and collision radii [M] (DESIGN.md section 3) of a scene, each
+    """Obstacle centroids [M, 2] and collision radii [M] (the paper's R_c, ``astar.collision_radius``) of a scene, each
     radius widened by ``clearance``."""
     target_reach = scene_lib.max_boundary_distance(TARGET_SHAPE, scene.target_size)
     centers = np.array([obstacle.pose[:2] for obstacle in scene.obstacles]).reshape(-1, 2)
@@ -501,24 +499,8 @@ def format_table(results: dict) -> str:
 # ----------------------------------------------------------------------------- files
 
 
-@contextlib.contextmanager
-def _atomic_path(path: Path):
-    """A temporary path beside ``path`` to write to; it replaces ``path`` only if all went well."""
-    path = Path(path)
-    descriptor, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
-    os.close(descriptor)
-    try:
-        yield Path(temporary)
-        os.chmod(temporary, 0o644)
-        os.replace(temporary, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(temporary)
-        raise
-
-
 def write_json(path, results: dict) -> None:
-    with _atomic_path(Path(path)) as temporary:
+    with atomic_path(Path(path)) as temporary:
         temporary.write_text(json.dumps(results, indent=1, allow_nan=False) + "\n", encoding="utf-8")
 
 
@@ -615,7 +597,7 @@ def draw_grid(path, scenes: Sequence[Scene], results: dict) -> None:
         frameon=False,
     )
     figure.tight_layout(rect=(0, 0.3 * legend_rows / (2.85 * rows + 0.7), 1, 1))
-    with _atomic_path(Path(path)) as temporary:
+    with atomic_path(Path(path)) as temporary:
         figure.savefig(temporary, dpi=90, format="png")
     plt.close(figure)
 
@@ -658,7 +640,7 @@ class VideoRecorder:
         path = Path(path)
         if path.suffix == ".mp4" and shutil.which("ffmpeg") is None:
             path = path.with_suffix(".gif")
-        with _atomic_path(path) as temporary:
+        with atomic_path(path) as temporary:
             if path.suffix == ".mp4":
                 import matplotlib
 

@@ -18,7 +18,8 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-NUM_ACTIONS = 16
+from mjx_strike.strike import NUM_ACTIONS
+
 POSE_GOAL_DIM = 6
 HEIGHTMAP_SHAPE = (224, 224, 1)
 AGENTS = ("lowlevel", "global")

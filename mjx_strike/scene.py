@@ -10,18 +10,18 @@ so two objects collide exactly when their footprints on the table overlap.
 
 from __future__ import annotations
 
-import contextlib
 import itertools
 import json
 import math
 import os
-import tempfile
 from dataclasses import dataclass
 from numbers import Integral, Real
 from pathlib import Path
 from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
+
+from mjx_strike.files import atomic_path
 
 TABLE_HALF_EXTENT = 0.25
 
@@ -530,18 +530,8 @@ def save_scenes(path: str | os.PathLike, scenes: Sequence[Scene]) -> None:
     so readers never see a half-written file and an invalid list writes nothing."""
     path = Path(path)
     text = _format_scene_file(scenes_to_json(scenes))
-    descriptor, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(descriptor, "w", encoding="utf-8") as file:
-            file.write(text)
-            file.flush()
-            os.fsync(file.fileno())
-        os.chmod(temporary, 0o644)  # mkstemp creates owner-only files; scene files are shared data
-        os.replace(temporary, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(temporary)
-        raise
+    with atomic_path(path) as temporary:
+        temporary.write_text(text, encoding="utf-8")
 
 
 # ----------------------------------------------------------------------------- sampling

@@ -15,9 +15,10 @@ the soft target update. Epsilon decays with the number of training strikes.
 Evaluation rides in the same batched physics step. ``eval_episodes`` extra environments start,
 at the beginning of every chunk, from one fixed set of episodes (drawn from ``eval_seed``, the same
 for every training seed) and act greedily with the parameters the chunk started from; each counts
-its first episode only. A batch of a few thousand environments is latency-bound (DESIGN.md,
-section 6), so the extra environments cost little, where a separate evaluation rollout would cost
-as much wall-clock as ``max_strikes`` training iterations.
+its first episode only. A batch of a few thousand environments is latency-bound on a GPU (on
+an H200, 4x the low-level environments took 1.5x the time; README, results), so the extra
+environments cost little, where a separate evaluation rollout would cost as much wall-clock as
+``max_strikes`` training iterations.
 
 The global agent's replay buffer holds what its observation is rendered from (target pose and
 goal, object kinds, poses and sizes), never height maps: maps are rendered for the sampled
@@ -89,7 +90,7 @@ class TrainConfig:
     # The global agent's penalty per metre of summed obstacle displacement in a strike.
     collision_penalty: float = EnvConfig.collision_penalty_scale
     # The networks may use faster matrix products than the physics, which needs full float32
-    # (DESIGN.md, section 6): TF32 on GPUs, no difference on CPUs.
+    # (TF32 contact solves go wrong on GPUs): TF32 on GPUs, no difference on CPUs.
     network_matmul_precision: str = "tensorfloat32"
     # Devices the environments, the replay buffer and every batch are split over.
     devices: int = 1
@@ -566,7 +567,8 @@ class Trainer:
         updates = jnp.sum(learning)
 
         def over_updates(values):
-            return jnp.sum(values * learning) / jnp.maximum(updates, 1.0)
+            # NaN (null in the metrics file) for a chunk that made no update.
+            return jnp.where(updates > 0, jnp.sum(values * learning) / jnp.maximum(updates, 1.0), jnp.nan)
 
         summary = {
             "chunk": state.chunk,

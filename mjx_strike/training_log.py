@@ -9,13 +9,14 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from pathlib import Path
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (the backend must be chosen first)
+
+from mjx_strike.files import atomic_path
 
 
 def json_number(value):
@@ -29,14 +30,17 @@ def json_number(value):
 
 
 def append_record(path, record: dict) -> None:
+    """Append one record; after a torn last line (see ``read_records``) on a new line of its own."""
+    path = Path(path)
+    torn = path.is_file() and path.stat().st_size > 0 and not path.read_bytes().endswith(b"\n")
     with open(path, "a") as f:
-        f.write(json.dumps(record) + "\n")
+        f.write(("\n" if torn else "") + json.dumps(record) + "\n")
         f.flush()
 
 
 def read_records(path) -> list[dict]:
-    """The records of a metrics file (none when it does not exist); a torn last line, left by a
-    run killed mid-write, is skipped."""
+    """The records of a metrics file (none when it does not exist); a torn line, left by a run
+    killed mid-write (``append_record`` goes on below it), is skipped."""
     path = Path(path)
     if not path.is_file():
         return []
@@ -78,8 +82,8 @@ def plot_learning_curve(records: list[dict], path, agent: str, paper_budget: int
         axes.grid(alpha=0.3)
     by_strikes.legend(loc="lower right", fontsize=8)
     figure.suptitle(f"{agent} agent: success on the fixed evaluation episodes")
-    path = Path(path)
-    temporary = path.with_name(f".{path.name}.tmp")
-    figure.savefig(temporary, format="png", dpi=100)
-    plt.close(figure)
-    os.replace(temporary, path)
+    try:
+        with atomic_path(path) as temporary:
+            figure.savefig(temporary, format="png", dpi=100)
+    finally:
+        plt.close(figure)

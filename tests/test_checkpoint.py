@@ -92,6 +92,7 @@ def test_policy_round_trip(tmp_path, agent):
     content = ckpt.read_policy(path)
     assert content["agent"] == agent and content["metadata"] == {"eval_success": 0.5}
     assert path.stat().st_size < (200_000 if agent == "lowlevel" else 20_000_000)
+    assert path.stat().st_mode & 0o777 == 0o644  # a file to ship: readable by everyone
 
 
 def test_policy_of_the_other_agent_is_refused(tmp_path):

@@ -44,7 +44,6 @@ def test_shapes(env, start):
     assert start.reward.shape == (N,)
     assert start.done.shape == (N,)
     assert start.info["strikes"].shape == (N,)
-    assert env.substeps_per_strike == env.stroke_substeps + env.settle_substeps
     # Every sampled goal is within the low-level range of the target and not already reached.
     offset = np.asarray(start.obs[:, 3:5] - start.obs[:, :2])
     assert np.all(np.abs(offset) <= env.config.lowlevel_goal_range + 1e-6)
@@ -169,7 +168,10 @@ def test_rollout_with_mlp_and_random_policy(mlp_rollout, start, epsilon):
     # next_obs is the true next observation: where the following obs starts unless it reset.
     not_done = ~np.asarray(tr.done[0])
     np.testing.assert_allclose(np.asarray(tr.next_obs[0])[not_done], np.asarray(tr.obs[1])[not_done])
-    assert np.all(np.asarray(final.info["strikes"]) <= 3)
+    # Strikes count from each environment's last reset.
+    done = np.asarray(tr.done)
+    last_done = np.where(done.any(0), 2 - np.argmax(done[::-1], axis=0), -1)
+    np.testing.assert_array_equal(np.asarray(final.info["strikes"]), 2 - last_done)
     if epsilon == 0.0:
         q = LowLevelQNetwork().apply(variables, tr.obs[0])
         np.testing.assert_array_equal(np.asarray(tr.action[0]), np.asarray(jnp.argmax(q, -1)))

@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_strike import EnvConfig, StrikeEnv, heightmap
+from mjx_strike import EnvConfig, StrikeEnv
 from mjx_strike.model import KIND_BOX
 
 N = 2

@@ -85,8 +85,10 @@ def test_global_shapes(global_net):
 def test_global_batch_norm_modes(global_net):
     _, variables, obs, apply_train, apply_eval = global_net
     q_train, new_stats = apply_train(variables, obs)
-    q_eval, same_stats = apply_eval(variables, obs)
-    jax.tree_util.tree_map(np.testing.assert_array_equal, same_stats, variables["batch_stats"])
+    q_eval, _ = apply_eval(variables, obs)
+    # Acting uses the running averages: an item's Q-values do not depend on the rest of the batch.
+    q_alone, _ = apply_eval(variables, jax.tree_util.tree_map(lambda x: x[:1], obs))
+    np.testing.assert_allclose(np.asarray(q_alone[0]), np.asarray(q_eval[0]), rtol=1e-5, atol=1e-6)
 
     old_leaves = jax.tree_util.tree_leaves(variables["batch_stats"])
     new_leaves = jax.tree_util.tree_leaves(new_stats)

@@ -345,7 +345,8 @@ def test_objects_may_touch_the_table_edge():
 
 def test_size_range_constants():
     assert OBSTACLE_SIZE_RANGES["cylinder"] == {"radius": (0.015, 0.05), "height": (0.02, 0.08)}
-    assert OBSTACLE_SIZE_RANGES["cube"] == OBSTACLE_SIZE_RANGES["cuboid"]
+    box = {"length": (0.03, 0.12), "breadth": (0.03, 0.12), "height": (0.02, 0.08)}
+    assert OBSTACLE_SIZE_RANGES["cube"] == OBSTACLE_SIZE_RANGES["cuboid"] == box
     assert SHAPE_IDS == {"cube": 0, "cuboid": 1, "cylinder": 2}
 
 

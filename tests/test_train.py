@@ -251,7 +251,13 @@ def test_cli_trains_is_interrupted_and_resumes(cli, trainer, trained, tmp_path, 
     assert cli.main(["--num-envs", "8", "--out", str(out), "--resume"]) == 2
     err = capsys.readouterr().err
     assert "does not fit these settings" in err and "['env_state']" in err and str(out / "checkpoint.msgpack") in err
+    assert cli.main(["--seed", "5", "--out", str(out), "--resume"]) == 2
+    assert "trained with seed 0, not --seed 5" in capsys.readouterr().err
     assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == before
+
+    # A record torn by a kill mid-write is dropped, and the next one is not lost with it.
+    with open(out / "metrics.jsonl", "a") as metrics_file:
+        metrics_file.write('{"chunk": 2, "str')
 
     # Resuming takes the settings from the checkpoint and ends where an uninterrupted run ends.
     assert cli.main(["--out", str(out), "--resume", "--no-progress"]) == 0
