@@ -1,12 +1,17 @@
 """Evaluate A* + low-level RL and global RL in plain MuJoCo with the full UR5 arm (Table I).
 
     python evaluate.py --scenes 12                      # the shipped scenes, shipped checkpoints
+    python evaluate.py --scenes 12 --replicas 1         # one episode per scene, as written
     python evaluate.py --scene-file my_scenes.json --json runs/mine/results.json
     python evaluate.py --random 20 --seed 3 --save-scenes runs/random20.json
     python evaluate.py --scenes 2 --policy scripted     # A* with a scripted striker, no checkpoint
 
-Prints Table I beside the paper's numbers and further metrics, writes the results as JSON and a
-PNG grid of top-down figures next to it (same name, .png), and with ``--video [SCENE]`` renders
+Every scene runs --replicas times (default 8): replica 0 as written, the others perturbed by at
+most 1 mm, 0.01 rad and 2 % in friction and masses (``mjx_strike.replicas``), since one strike's
+outcome is chaotic in the contact. Episodes run in --workers processes (default: every CPU) with
+the results of one. Prints Table I beside the paper's numbers and further metrics, writes the
+results as JSON (with the command, the machine and the package versions) and a PNG grid of
+top-down figures next to it (same name, .png), and with ``--video [SCENE]`` renders
 that scene's episodes (default: the first scene) where an OpenGL backend exists. Bad input (an
 invalid scene file, a missing or wrong checkpoint) ends with a one-line message and exit code 2,
 and writes nothing.
@@ -18,6 +23,7 @@ import argparse
 import dataclasses
 import math
 import os
+import shlex
 import subprocess
 import sys
 from pathlib import Path
@@ -94,6 +100,30 @@ def parse_args(argv=None) -> argparse.Namespace:
         const="",
         metavar="SCENE",
         help="render SCENE's episodes (default: the first scene)",
+    )
+    parser.add_argument(
+        "--replicas",
+        type=int,
+        default=8,
+        metavar="K",
+        help="episodes per scene and framework: the scene as written, then K - 1 perturbed by at "
+        "most 1 mm, 0.01 rad and 2 %% in friction and masses (default 8; 1: the scene alone)",
+    )
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=len(os.sched_getaffinity(0)),
+        metavar="N",
+        help="processes that run episodes (default: the CPUs this process may use); results do "
+        "not depend on it",
+    )
+    parser.add_argument(
+        "--disturbance-threshold",
+        type=float,
+        default=None,
+        metavar="METRES",
+        help="an obstacle moved further than this disturbs the scene: the success is then not "
+        "collision-free (default 0.01)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser.parse_args(argv)
@@ -194,15 +224,26 @@ def load_policies(args) -> tuple[dict, list[str]]:
 
 
 def evaluation_config(evaluation, args):
-    """The EvaluationConfig of the command line: its defaults, with the planner flags given."""
+    """The EvaluationConfig of the command line: its defaults, with the planner and disturbance
+    flags given."""
     config = evaluation.EvaluationConfig()
-    for flag, field in (("collision_weight", "planner_collision_weight"), ("planner_clearance", "planner_clearance")):
+    flags = (
+        ("collision_weight", "planner_collision_weight", 0.0),
+        ("planner_clearance", "planner_clearance", 0.0),
+        ("disturbance_threshold", "disturbance_threshold", None),
+    )
+    for flag, field, lowest in flags:
         value = getattr(args, flag)
         if value is None:
             continue
-        if not (math.isfinite(value) and value >= 0):
+        if lowest is None and not (math.isfinite(value) and value > 0):
+            raise BadInput(f"--{flag.replace('_', '-')} must be a finite number > 0, got {value}")
+        if lowest is not None and not (math.isfinite(value) and value >= lowest):
             raise BadInput(f"--{flag.replace('_', '-')} must be a finite number >= 0, got {value}")
         config = dataclasses.replace(config, **{field: value})
+    for flag in ("replicas", "workers"):
+        if getattr(args, flag) < 1:
+            raise BadInput(f"--{flag} must be at least 1, got {getattr(args, flag)}")
     return config
 
 
@@ -237,9 +278,17 @@ def run(args) -> int:
         print(f"note: {note}")
 
     results = evaluation.evaluate(
-        scenes, chosen, config, progress=not args.no_progress, frame_hooks=recorders
+        scenes,
+        chosen,
+        config,
+        progress=not args.no_progress,
+        frame_hooks=recorders,
+        replicas=args.replicas,
+        workers=args.workers,
     )
     results["notes"] = notes
+    results["command"] = " ".join(["python evaluate.py", *map(shlex.quote, args.argv)])
+    results["machine"] = evaluation.machine_description()
     print()
     print(evaluation.format_table(results))
 
@@ -257,14 +306,17 @@ def run(args) -> int:
         save_scenes(args.save_scenes, scenes)
         written.append(args.save_scenes)
     print(
-        f"\nevaluated {len(scenes)} scenes in {results['wall_clock_s']:.1f} s; wrote "
+        f"\nevaluated {len(scenes)} scenes x {args.replicas} replicas in "
+        f"{results['wall_clock_s']:.1f} s ({results['processes']} processes); wrote "
         + ", ".join(map(str, written))
     )
     return 0
 
 
 def main(argv=None) -> int:
-    return run(parse_args(argv))
+    args = parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)
+    return run(args)
 
 
 if __name__ == "__main__":

@@ -18,18 +18,22 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import multiprocessing
+import os
 import shutil
 import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import numpy as np
 from tqdm import tqdm
 
-from mjx_strike import astar, metrics, scene as scene_lib
+from mjx_strike import astar, metrics, replicas as replica_lib, scene as scene_lib
 from mjx_strike.env import EnvConfig
 from mjx_strike.files import atomic_path
 from mjx_strike.mujoco_env import ArmMotion, MujocoStrikeEnv, ObjectDefaults, StrikeOutcome, scene_to_params
+from mjx_strike.replicas import Perturbation
 from mjx_strike.scene import TABLE_HALF_EXTENT, TARGET_SHAPE, Obstacle, Scene, SceneError
 
 FRAMEWORKS = ("astar_lowlevel", "global_rl")
@@ -61,7 +65,9 @@ class EvaluationConfig:
     of penetration for a centimetre of path. The paper's planner is ``planner_clearance=0``,
     ``planner_collision_weight=1`` (``evaluate.py --planner-clearance 0 --collision-weight 1``).
     ``executable_fallback``: a policy that ranks its strikes plays its best executable one
-    (see ``_Episode.choose``).
+    (see ``_Episode.choose``). ``disturbance_threshold``: an episode in which an obstacle moved
+    further than this is disturbed, and its success not collision-free. ``perturbation``: how
+    far replicas of a scene depart from it (``mjx_strike.replicas``).
     """
 
     goal_threshold: float = 0.05
@@ -73,7 +79,9 @@ class EvaluationConfig:
     planner_clearance: float = 0.015
     path_samples_per_strike: int = 8
     executable_fallback: bool = True
+    disturbance_threshold: float = 0.01
     defaults: ObjectDefaults = ObjectDefaults()
+    perturbation: Perturbation = Perturbation()
 
     def env_config(self, task: str) -> EnvConfig:
         return EnvConfig(task=task, goal_threshold=self.goal_threshold)
@@ -277,6 +285,7 @@ class _Episode:
         counts_yaw = [obstacle.shape != "cylinder" for obstacle in self.scene.obstacles]
         displacement = np.linalg.norm(obstacles[:, :2] - self.start_obstacles[:, :2], axis=1)
         trace = np.array(self.trace)
+        params, _, _ = scene_to_params(self.scene, self.config.defaults)
         return {
             "name": self.scene.name,
             "framework": framework,
@@ -300,6 +309,11 @@ class _Episode:
             "goal": [float(v) for v in goal],
             "obstacles_initial": self.start_obstacles.tolist(),
             "obstacles_final": obstacles.tolist(),
+            "physics": {
+                "friction": float(params.friction),
+                "target_mass": float(params.target_mass),
+                "obstacle_masses": [float(m) for m in params.obstacle_mass[: len(self.scene.obstacles)]],
+            },
             "executed_path": np.round(trace, 5).tolist(),
             "strike_log": self.strikes,
         }
@@ -389,7 +403,9 @@ RUNNERS = {"astar_lowlevel": run_astar_lowlevel, "global_rl": run_global}
 
 
 def _jsonable(value):
-    """Summary values for JSON: tuples as lists, NaN (an interval of one scene) as null."""
+    """Values for JSON: tuples as lists, NaN (an interval of one scene) as null, recursively."""
+    if isinstance(value, dict):
+        return {key: _jsonable(v) for key, v in value.items()}
     if isinstance(value, (tuple, list)):
         return [_jsonable(v) for v in value]
     if isinstance(value, float) and not math.isfinite(value):
@@ -397,11 +413,46 @@ def _jsonable(value):
     return value
 
 
-def summarize_framework(framework: str, records: Sequence[dict]) -> dict:
-    summary = {key: _jsonable(value) for key, value in metrics.summarize(records).items()}
+def summarize_framework(framework: str, records: Sequence[dict], config: EvaluationConfig) -> dict:
+    """Table I figures and the rest of one framework over its episode records, every replica
+    kept under ``per_scene``."""
+    summary = metrics.summarize(records, disturbance_threshold=config.disturbance_threshold)
+    summary = {key: _jsonable(value) for key, value in summary.items()}
     summary["paper"] = metrics.PAPER_TABLE_I[framework]
-    summary["per_scene"] = list(records)
     return summary
+
+
+# Per-episode fields that hold a whole trajectory: kept for replica 0, the scene as written,
+# which the figures draw; the other replicas keep their figures and poses.
+TRAJECTORY_FIELDS = ("executed_path", "planned_path", "strike_log")
+
+
+@dataclasses.dataclass(frozen=True)
+class _Task:
+    framework: str
+    scene: Scene
+    replica: int
+
+
+def _run_task(task: _Task, policy: Policy, config: EvaluationConfig, frame_hook=None) -> dict:
+    record = RUNNERS[task.framework](task.scene, policy, config, frame_hook)
+    if task.replica > 0:
+        record = {key: value for key, value in record.items() if key not in TRAJECTORY_FIELDS}
+    return {**record, "replica": task.replica}
+
+
+# What a worker process of :func:`evaluate` runs with, set once by its initializer.
+_worker_setup: tuple[dict[str, Policy], EvaluationConfig] | None = None
+
+
+def _start_worker(policies: dict[str, Policy], config: EvaluationConfig) -> None:
+    global _worker_setup
+    _worker_setup = (policies, config)
+
+
+def _run_task_in_worker(task: _Task) -> dict:
+    policies, config = _worker_setup
+    return _run_task(task, policies[task.framework], config)
 
 
 def evaluate(
@@ -410,34 +461,97 @@ def evaluate(
     config: EvaluationConfig = EvaluationConfig(),
     progress: bool = True,
     frame_hooks: dict[tuple[str, str], FrameHook] | None = None,
+    replicas: int = 1,
+    workers: int = 1,
 ) -> dict:
-    """Run every framework in ``policies`` ({framework: policy}) on every scene.
+    """Run every framework in ``policies`` ({framework: policy}) on ``replicas`` replicas
+    (``mjx_strike.replicas``) of every scene.
 
     Returns ``{"frameworks": {framework: summary with "per_scene"}, "scenes": [...], ...}``;
     rates are in [0, 1], APD in metres, AAD in radians. ``frame_hooks`` maps (scene name,
-    framework) to a frame hook for that episode (videos).
+    framework) to a frame hook for that scene's replica 0 (videos).
+
+    ``workers`` > 1 runs the episodes in that many processes; the policies must then pickle
+    (those of ``mjx_strike.policies`` do). Episodes are independent and deterministic, so the
+    results are those of one process, in the same order.
     """
     unknown = sorted(set(policies) - set(FRAMEWORKS))
     if unknown:
         raise ValueError(f"unknown frameworks {unknown}; expected some of {FRAMEWORKS}")
+    if replicas < 1 or workers < 1:
+        raise ValueError(f"replicas and workers must be at least 1, got {replicas} and {workers}")
     check_scenes(scenes)
     frame_hooks = frame_hooks or {}
-    records: dict[str, list[dict]] = {framework: [] for framework in policies}
     began = time.perf_counter()
-    bar = tqdm(scenes, desc="scenes", unit="scene", disable=not progress)
-    for scene in bar:
-        for framework, policy in policies.items():
-            bar.set_postfix_str(f"{scene.name} {framework}")
-            hook = frame_hooks.get((scene.name, framework))
-            records[framework].append(RUNNERS[framework](scene, policy, config, hook))
+    tasks = [
+        _Task(framework, replica_lib.replica(scene, index, config.defaults, config.perturbation), index)
+        for scene in scenes
+        for index in range(replicas)
+        for framework in policies
+    ]
+    records: list[dict | None] = [None] * len(tasks)
+    bar = tqdm(total=len(tasks), desc="episodes", unit="episode", disable=not progress)
+
+    def hook_of(task: _Task):
+        return frame_hooks.get((task.scene.name, task.framework)) if task.replica == 0 else None
+
+    pooled = {i for i, task in enumerate(tasks) if workers > 1 and hook_of(task) is None}
+    for i, task in enumerate(tasks):
+        if i not in pooled:
+            records[i] = _run_task(task, policies[task.framework], config, hook_of(task))
+            bar.update()
+    if pooled:
+        context = multiprocessing.get_context("spawn")  # JAX's threads do not survive a fork
+        with ProcessPoolExecutor(
+            min(workers, len(pooled)), context, initializer=_start_worker, initargs=(policies, config)
+        ) as pool:
+            futures = {pool.submit(_run_task_in_worker, tasks[i]): i for i in sorted(pooled)}
+            try:
+                for future in as_completed(futures):
+                    records[futures[future]] = future.result()
+                    bar.update()
+            except BaseException:
+                pool.shutdown(wait=False, cancel_futures=True)
+                raise
     bar.close()
     return {
         "frameworks": {
-            framework: summarize_framework(framework, recs) for framework, recs in records.items()
+            framework: summarize_framework(
+                framework, [r for r in records if r["framework"] == framework], config
+            )
+            for framework in policies
         },
         "scenes": scene_lib.scenes_to_json(scenes)["scenes"],
         "settings": _jsonable(dataclasses.asdict(config)),
+        "num_replicas": replicas,
+        "processes": min(workers, len(pooled)) if pooled else 1,
         "wall_clock_s": time.perf_counter() - began,
+    }
+
+
+def machine_description() -> dict:
+    """What a result was measured on: the CPU, the platform, JAX's backend and the versions of
+    the packages that decide the physics and the arithmetic."""
+    import importlib.metadata
+    import platform
+
+    import jax
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as cpuinfo:
+            names = [line.split(":", 1)[1].strip() for line in cpuinfo if line.startswith("model name")]
+        cpu = names[0] if names else cpu
+    except OSError:
+        pass
+    packages = ("mujoco", "mujoco-mjx", "jax", "jaxlib", "numpy", "scipy", "flax")
+    return {
+        "cpu": cpu,
+        "cpu_count": os.cpu_count(),
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "jax_backend": jax.default_backend(),
+        "versions": {name: importlib.metadata.version(name) for name in packages},
     }
 
 
@@ -455,12 +569,16 @@ def format_table(results: dict) -> str:
     """Table I (ours beside the paper's) and the further metrics, as plain text."""
     frameworks = results["frameworks"]
     present = [f for f in FRAMEWORKS if f in frameworks]
-    count = frameworks[present[0]]["num_scenes"] if present else 0
-    header = f"{'ours':>6} {'paper':>6} {'interval':>11} | {'ours':>7} {'paper':>6} {'interval':>15} |"
+    first = frameworks[present[0]] if present else {"num_scenes": 0, "num_replicas": 0}
+    scenes, replicas = first["num_scenes"], first["num_replicas"]
+    threshold = 100 * results.get("settings", {}).get("disturbance_threshold", 0.01)
     lines = [
-        f"Table I: ours on {count} scenes (95% interval), the paper's on its own 12 scenes",
-        f"{'':<19}| {'success %':^26}| {'Average APD x 1e-3':^31}| {'Average AAD (rad)':^28}",
-        f"{'framework':<19}| {header} {'ours':>5} {'paper':>5} {'interval':>15}",
+        f"Table I: ours on {scenes} scenes x {replicas} replicas = {scenes * replicas} episodes "
+        "(95% interval over scenes and replicas), the paper's on its own 12 scenes",
+        f"{'':<19}| {'success %':^26}| {'collision-free %':^18}| {'Average APD x 1e-3':^31}"
+        f"| {'Average AAD (rad)':^28}",
+        f"{'framework':<19}| {'ours':>6} {'paper':>6} {'interval':>11} | {'ours':>5} {'interval':>11} |"
+        f" {'ours':>7} {'paper':>6} {'interval':>15} | {'ours':>5} {'paper':>5} {'interval':>15}",
     ]
     for framework in present:
         s, paper = frameworks[framework], metrics.PAPER_TABLE_I[framework]
@@ -470,14 +588,17 @@ def format_table(results: dict) -> str:
         lines.append(
             f"{FRAMEWORK_LABELS[framework]:<19}|"
             f" {success} {_interval(s, 'success_rate', 100, 0):>11} |"
+            f" {100 * s['collision_free_success_rate']:>5.1f}"
+            f" {_interval(s, 'collision_free_success_rate', 100, 0):>11} |"
             f" {apd} {_interval(s, 'avg_apd', 1e3, 1):>15} |"
             f" {aad} {_interval(s, 'avg_aad', 1, 2):>15}"
         )
     lines += [
+        f"collision-free: the goal reached and no obstacle moved more than {threshold:g} cm",
         "",
-        "Further metrics (means over scenes)",
+        "Further metrics (means over scenes and replicas)",
         f"{'framework':<19}| {'pos err cm':>10} {'yaw err':>8} {'strikes':>8} {'path m':>7}"
-        f" {'plan ms':>8} {'episode s':>10} {'moved >1cm':>11} {'not executed':>13}",
+        f" {'plan ms':>8} {'episode s':>10} {f'moved >{threshold:g}cm':>11} {'not executed':>13}",
     ]
     for framework in present:
         s = frameworks[framework]
@@ -490,9 +611,21 @@ def format_table(results: dict) -> str:
             f" {s['mean_unreachable_strikes'] + s['mean_blocked_strikes']:>13.2f}"
         )
     lines.append(
-        "pos/yaw err: target to goal at the end; path: the target's; moved >1cm: scenes where an "
-        "obstacle moved more than 1 cm; not executed: strikes per episode out of reach or onto an obstacle"
+        "pos/yaw err: target to goal at the end; path: the target's; moved: episodes in which an "
+        "obstacle moved more than that; not executed: strikes per episode out of reach or onto an "
+        "obstacle"
     )
+    if replicas > 1:
+        lines += ["", "Scenes whose replicas spread most in APD x 1e-3 (mean, min to max)"]
+        for framework in present:
+            spread = sorted(
+                frameworks[framework]["per_scene"], key=lambda s: s["apd_max"] - s["apd_min"], reverse=True
+            )[:3]
+            worst = ", ".join(
+                f"{s['name']} {1e3 * s['apd']:.1f} ({1e3 * s['apd_min']:.1f} to {1e3 * s['apd_max']:.1f})"
+                for s in spread
+            )
+            lines.append(f"{FRAMEWORK_LABELS[framework]:<19}| {worst}")
     return "\n".join(lines)
 
 
@@ -515,8 +648,10 @@ def _footprint_patch(shape: str, size, pose, **style):
     return Polygon(scene_lib.box_corners(pose[:2], pose[2], size[0], size[1]), closed=True, **style)
 
 
-def draw_episode(ax, scene: Scene, record: dict) -> None:
-    """One panel in the manner of the paper's Fig. 5, top-down, robot at the bottom."""
+def draw_episode(ax, scene: Scene, scene_summary: dict) -> None:
+    """One panel in the manner of the paper's Fig. 5, top-down, robot at the bottom: replica 0
+    (the scene as written) drawn, the figures over all replicas in the title."""
+    record = scene_summary["replicas"][0]
     h = TABLE_HALF_EXTENT
     ax.add_patch(_footprint_patch("cuboid", (2 * h, 2 * h), (0, 0, 0), fc="#f4efe6", ec="#8c7b65", lw=1))
     for obstacle, final in zip(scene.obstacles, record["obstacles_final"]):
@@ -546,12 +681,15 @@ def draw_episode(ax, scene: Scene, record: dict) -> None:
     ax.set_aspect("equal")
     ax.set_xticks([])
     ax.set_yticks([])
-    verdict = "success" if record["success"] else "failed"
+    count = scene_summary["num_replicas"]
+    successes = round(count * scene_summary["success_rate"])
+    collision_free = round(count * scene_summary["collision_free_success_rate"])
     ax.set_title(
         f"{scene.name} | {FRAMEWORK_LABELS[record['framework']]}\n"
-        f"{verdict}, {record['strikes']} strikes, APD {1e3 * record['apd']:.1f} mm",
-        fontsize=8,
-        color="#1b5e20" if record["success"] else "#b71c1c",
+        f"success {successes}/{count}, collision-free {collision_free}/{count}\n"
+        f"mean APD {1e3 * scene_summary['apd']:.1f} mm, {scene_summary['strikes']:.1f} strikes",
+        fontsize=7.5,
+        color="#1b5e20" if collision_free == count else "#b71c1c",
     )
 
 
@@ -569,7 +707,7 @@ def draw_grid(path, scenes: Sequence[Scene], results: dict) -> None:
     scenes_per_row = 3 if len(frameworks) > 1 else 4
     columns = scenes_per_row * len(frameworks)
     rows = math.ceil(len(scenes) / scenes_per_row)
-    figure, axes = plt.subplots(rows, columns, figsize=(2.6 * columns, 2.85 * rows + 0.7), squeeze=False)
+    figure, axes = plt.subplots(rows, columns, figsize=(2.6 * columns, 3.0 * rows + 0.7), squeeze=False)
     for ax in axes.flat:
         ax.axis("off")
     for index, scene in enumerate(scenes):
@@ -596,7 +734,7 @@ def draw_grid(path, scenes: Sequence[Scene], results: dict) -> None:
         fontsize=9,
         frameon=False,
     )
-    figure.tight_layout(rect=(0, 0.3 * legend_rows / (2.85 * rows + 0.7), 1, 1))
+    figure.tight_layout(rect=(0, 0.3 * legend_rows / (3.0 * rows + 0.7), 1, 1))
     with atomic_path(Path(path)) as temporary:
         figure.savefig(temporary, dpi=90, format="png")
     plt.close(figure)

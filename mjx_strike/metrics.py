@@ -11,17 +11,20 @@ the body's rotation: the 90-degree symmetry of a cube's footprint is not folded 
 paper, but a cylinder's yaw says nothing about the scene, so ``angular_disturbance`` takes a
 mask of the obstacles whose yaw counts.
 
-Intervals. The success rate and the fraction of disturbed scenes are proportions: their
-interval is Wilson's score interval, which stays inside [0, 1] and behaves at 0 % and 100 %
-where the normal approximation collapses to a point. Means get Student's t interval
-mean +- t(n - 1) * s / sqrt(n) with the sample standard deviation s, the right width for the
-dozen scenes of the paper's test set; with one scene it is (nan, nan).
+Replicas. Each scene may be run several times with tiny perturbations (replicas), since one
+strike's outcome is chaotic in the contact; a scene's figure is the mean over its replicas, and
+the reported figure the mean over scenes. Intervals count both levels. Rates (success,
+collision-free success, disturbed episodes) get Wilson's score interval, which stays inside
+[0, 1] and behaves at 0 % and 100 % where the normal approximation collapses to a point, on the
+effective number of independent trials (``clustered_proportion_interval``). Means get Student's
+t interval of the per-scene means, mean +- t(S - 1) * s / sqrt(S) over S scenes, whose spread
+holds both the scenes' and the replicas' variation; with one scene it is (nan, nan).
 """
 
 import math
-from statistics import NormalDist
 
 import numpy as np
+from scipy import stats
 
 PAPER_TABLE_I = {
     "global_rl": {"success_rate": 0.625, "avg_apd": 53.07e-3, "avg_aad": 0.53},
@@ -91,75 +94,23 @@ def angular_disturbance(init_yaw, final_yaw, yaw_counts=None):
     return float(changes.sum())
 
 
-def _normal_quantile(confidence):
+def _check_confidence(confidence):
     if not 0.0 < confidence < 1.0:
         raise ValueError(f"confidence must be in (0, 1), got {confidence}")
-    return NormalDist().inv_cdf(0.5 + confidence / 2.0)
 
 
 def wilson_interval(successes, trials, confidence=0.95):
     """Wilson score interval (low, high) for a proportion of ``successes`` in ``trials``."""
+    _check_confidence(confidence)
     if trials < 1 or not 0 <= successes <= trials:
         raise ValueError(f"need 0 <= successes <= trials and trials >= 1, got {successes}/{trials}")
-    z = _normal_quantile(confidence)
-    p = successes / trials
-    denominator = 1.0 + z * z / trials
-    centre = (p + z * z / (2.0 * trials)) / denominator
-    half_width = z / denominator * math.sqrt(p * (1.0 - p) / trials
-                                             + z * z / (4.0 * trials * trials))
-    return max(0.0, centre - half_width), min(1.0, centre + half_width)
-
-
-def _student_t_central_probability(t, df):
-    """P(|T| <= t) for Student's t with integer df (Abramowitz & Stegun 26.7.3 and 26.7.4)."""
-    theta = math.atan(t / math.sqrt(df))
-    cos2 = math.cos(theta) ** 2
-    if df % 2 == 1:
-        series, term = 0.0, math.cos(theta)
-        for k in range(1, (df - 1) // 2 + 1):
-            series += term
-            term *= cos2 * (2 * k) / (2 * k + 1)
-        return 2.0 / math.pi * (theta + math.sin(theta) * series)
-    series, term = 0.0, 1.0
-    for k in range(1, df // 2 + 1):
-        series += term
-        term *= cos2 * (2 * k - 1) / (2 * k)
-    return math.sin(theta) * series
-
-
-# Above this many degrees of freedom the Cornish-Fisher series is exact to ~1e-10.
-_EXACT_T_MAX_DF = 100
-
-
-def student_t_critical(df, confidence=0.95):
-    """Two-sided critical value t with P(|T| <= t) = confidence, T ~ Student's t(df)."""
-    z = _normal_quantile(confidence)
-    if df < 1 or int(df) != df:
-        raise ValueError(f"df must be a positive integer, got {df}")
-    df = int(df)
-    if df > _EXACT_T_MAX_DF:
-        # Abramowitz & Stegun 26.7.5.
-        g1 = (z**3 + z) / 4.0
-        g2 = (5 * z**5 + 16 * z**3 + 3 * z) / 96.0
-        g3 = (3 * z**7 + 19 * z**5 + 17 * z**3 - 15 * z) / 384.0
-        g4 = (79 * z**9 + 776 * z**7 + 1482 * z**5 - 1920 * z**3 - 945 * z) / 92160.0
-        return z + g1 / df + g2 / df**2 + g3 / df**3 + g4 / df**4
-    low, high = z, 2.0 * z
-    while _student_t_central_probability(high, df) < confidence:
-        low, high = high, 2.0 * high
-    for _ in range(200):
-        middle = 0.5 * (low + high)
-        if middle in (low, high):
-            break
-        if _student_t_central_probability(middle, df) < confidence:
-            low = middle
-        else:
-            high = middle
-    return 0.5 * (low + high)
+    interval = stats.binomtest(int(successes), int(trials)).proportion_ci(confidence, method="wilson")
+    return float(interval.low), float(interval.high)
 
 
 def mean_interval(values, confidence=0.95):
     """(mean, low, high): the mean and its Student's t interval; (mean, nan, nan) for one value."""
+    _check_confidence(confidence)
     values = np.asarray(values, dtype=float).reshape(-1)
     if values.size == 0:
         raise ValueError("mean_interval needs at least one value")
@@ -167,8 +118,31 @@ def mean_interval(values, confidence=0.95):
     if values.size == 1:
         return mean, math.nan, math.nan
     standard_error = float(values.std(ddof=1)) / math.sqrt(values.size)
-    half_width = student_t_critical(values.size - 1, confidence) * standard_error
+    half_width = float(stats.t.ppf(0.5 + confidence / 2.0, values.size - 1)) * standard_error
     return mean, mean - half_width, mean + half_width
+
+
+def clustered_proportion_interval(scene_rates, replicas, confidence=0.95):
+    """Wilson interval of a rate measured on ``replicas`` episodes of each scene, ``scene_rates``
+    being each scene's fraction of them.
+
+    Replicas of one scene are not independent trials, so the interval is Wilson's on the
+    effective number of trials, all episodes divided by Kish's design effect: the variance of the
+    per-scene rates against that of independent trials, kept in [1, replicas]. Where the rates
+    cannot tell how alike a scene's replicas are (one scene, or a rate of 0 or 1) each scene
+    counts as one trial. With one replica this is Wilson's interval over scenes.
+    """
+    rates = np.asarray(scene_rates, dtype=float).reshape(-1)
+    if rates.size == 0:
+        raise ValueError("clustered_proportion_interval needs at least one scene")
+    rate = float(rates.mean())
+    if rates.size > 1 and 0.0 < rate < 1.0:
+        design_effect = replicas * float(rates.var(ddof=1)) / (rate * (1.0 - rate))
+    else:
+        design_effect = float(replicas)
+    design_effect = min(max(design_effect, 1.0), float(replicas))
+    trials = max(1, round(rates.size * replicas / design_effect))
+    return wilson_interval(round(rate * trials), trials, confidence)
 
 
 def _is_real(value):
@@ -199,52 +173,105 @@ def _check_record(index, record):
         raise ValueError(f"{label}: strikes must be a whole number, got {record['strikes']!r}")
 
 
-def summarize(per_scene, confidence=0.95, disturbance_threshold=0.01):
-    """Aggregate per-scene records (dicts with ``REQUIRED_KEYS``) into the reported metrics.
+def group_by_scene(episodes):
+    """Episode records grouped by their ``name``: a list of (name, [records]) in the order the
+    scenes first appear, each scene's replicas in the order given."""
+    groups: dict = {}
+    for record in episodes:
+        groups.setdefault(record["name"], []).append(record)
+    return list(groups.items())
 
-    Returns a dict with ``num_scenes`` and, each with a ``<name>_ci`` (low, high) interval at
-    ``confidence``: ``success_rate``, ``avg_apd``, ``avg_aad`` (Table I),
-    ``mean_final_position_error``, ``mean_final_yaw_error``, ``mean_strikes`` and
-    ``disturbed_fraction`` (scenes whose max_obstacle_displacement exceeds
-    ``disturbance_threshold``, default 1 cm). Means run over all scenes, failed ones included.
-    Any other key that holds a real number (not a bool) in every record, such as a planning
-    time or a path length, is averaged into ``mean_<key>`` with its interval; other extra keys
-    (a scene name) are ignored. Intervals of quantities that are never negative in the records
-    are clipped at 0.
+
+def _is_collision_free(record, threshold):
+    return bool(record["success"]) and record["max_obstacle_displacement"] <= threshold
+
+
+def scene_summary(name, replicas, disturbance_threshold=0.01):
+    """One scene's figures over its replica episodes: their rates and the means of every
+    ``REQUIRED_KEYS`` number, the smallest and largest APD, and the records themselves."""
+    count = len(replicas)
+    apds = [record["apd"] for record in replicas]
+    summary = {
+        "name": name,
+        "num_replicas": count,
+        "success_rate": sum(bool(record["success"]) for record in replicas) / count,
+        "collision_free_success_rate": sum(
+            _is_collision_free(record, disturbance_threshold) for record in replicas) / count,
+        "disturbed_fraction": sum(
+            record["max_obstacle_displacement"] > disturbance_threshold for record in replicas) / count,
+        "apd_min": float(min(apds)),
+        "apd_max": float(max(apds)),
+    }
+    for key in REQUIRED_KEYS[1:]:
+        summary[key] = float(np.mean([record[key] for record in replicas]))
+    summary["replicas"] = list(replicas)
+    return summary
+
+
+def summarize(episodes, confidence=0.95, disturbance_threshold=0.01):
+    """Aggregate episode records (dicts with ``REQUIRED_KEYS``) into the reported metrics.
+
+    Records with the same ``name`` are replicas of one scene (every scene must have as many);
+    a record without a name is a scene of its own. Each figure is the mean over scenes of the
+    per-scene mean over replicas, with a ``<name>_ci`` (low, high) interval at ``confidence``
+    that accounts for both levels: for means, Student's t interval of the per-scene means (their
+    spread holds the scenes' and the replicas'); for rates, :func:`clustered_proportion_interval`.
+
+    Returns ``num_scenes``, ``num_replicas``, ``num_episodes``, the rates ``success_rate``,
+    ``collision_free_success_rate`` (goal reached and no obstacle moved more than
+    ``disturbance_threshold``, default 1 cm) and ``disturbed_fraction`` (some obstacle moved
+    more than that), the means ``avg_apd``, ``avg_aad`` (Table I), ``mean_final_position_error``,
+    ``mean_final_yaw_error``, ``mean_strikes``, and ``per_scene`` (:func:`scene_summary` of each
+    scene). Means run over all episodes, failed ones included. Any other key that holds a real
+    number (not a bool) in every record, such as a planning time or a path length, is averaged
+    into ``mean_<key>``; other extra keys (a scene name) are ignored. Intervals of quantities
+    that are never negative in the records are clipped at 0.
     """
-    records = list(per_scene)
+    records = list(episodes)
     if not records:
-        raise ValueError("summarize needs at least one per-scene record")
+        raise ValueError("summarize needs at least one episode record")
     for index, record in enumerate(records):
         _check_record(index, record)
-    n = len(records)
-    summary = {"num_scenes": n}
+    named = [record if "name" in record else {**record, "name": f"scene {index}"}
+             for index, record in enumerate(records)]
+    scenes = group_by_scene(named)
+    replicas = {len(group) for _, group in scenes}
+    if len(replicas) != 1:
+        counts = ", ".join(f"{name!r}: {len(group)}" for name, group in scenes)
+        raise ValueError(f"every scene needs as many replicas; got {counts}")
+    (replicas,) = replicas
+    summary = {"num_scenes": len(scenes), "num_replicas": replicas, "num_episodes": len(records)}
 
-    def add_proportion(name, flags):
-        count = int(sum(bool(flag) for flag in flags))
-        summary[name] = count / n
-        summary[f"{name}_ci"] = wilson_interval(count, n, confidence)
+    def add_rate(name, flag):
+        rates = [sum(flag(record) for record in group) / replicas for _, group in scenes]
+        summary[name] = float(np.mean(rates))
+        summary[f"{name}_ci"] = clustered_proportion_interval(rates, replicas, confidence)
 
     def add_mean(name, key):
         values = [record[key] for record in records]
-        mean, low, high = mean_interval(values, confidence)
+        scene_means = [np.mean([record[key] for record in group]) for _, group in scenes]
+        mean, low, high = mean_interval(scene_means, confidence)
         if min(values) >= 0:
             low = max(low, 0.0)  # a quantity that cannot be negative: clip its interval at 0
         summary[name] = mean
         summary[f"{name}_ci"] = (low, high)
 
-    add_proportion("success_rate", [record["success"] for record in records])
+    add_rate("success_rate", lambda record: bool(record["success"]))
+    add_rate("collision_free_success_rate",
+             lambda record: _is_collision_free(record, disturbance_threshold))
+    add_rate("disturbed_fraction",
+             lambda record: record["max_obstacle_displacement"] > disturbance_threshold)
     add_mean("avg_apd", "apd")
     add_mean("avg_aad", "aad")
     add_mean("mean_final_position_error", "final_position_error")
     add_mean("mean_final_yaw_error", "final_yaw_error")
     add_mean("mean_strikes", "strikes")
-    add_proportion("disturbed_fraction", [
-        record["max_obstacle_displacement"] > disturbance_threshold for record in records])
 
     extras = [key for key in records[0] if key not in REQUIRED_KEYS]
     for key in extras:
         if all(key in record and _is_real(record[key]) and math.isfinite(record[key])
                for record in records):
             add_mean(f"mean_{key}", key)
+    summary["per_scene"] = [scene_summary(name, group, disturbance_threshold)
+                            for name, group in scenes]
     return summary

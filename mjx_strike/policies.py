@@ -48,6 +48,14 @@ class QPolicy:
 
         self._q_values = jax.jit(q_values)
 
+    def __getstate__(self) -> dict:
+        # For worker processes: the variables as NumPy arrays; the jitted function is rebuilt.
+        variables = jax.tree_util.tree_map(np.asarray, self.variables)
+        return {"agent": self.agent, "variables": variables, "source": self.source}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__(state["agent"], state["variables"], state["source"])
+
     def _batch(self, obs):
         if self.agent == "lowlevel":
             vector = obs["vector"] if isinstance(obs, dict) else obs

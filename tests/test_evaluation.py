@@ -140,41 +140,88 @@ def test_astar_episode_record():
     metrics.summarize([record])
 
 
-def test_evaluate_cli_end_to_end_on_two_scenes(policy_files, tmp_path, capsys):
-    results_path = tmp_path / "out" / "results.json"
-    code = evaluate_cli.main(
-        [
-            "--scenes",
-            "2",
-            "--lowlevel-checkpoint",
-            str(policy_files["lowlevel"]),
-            "--global-checkpoint",
-            str(policy_files["global"]),
-            "--json",
-            str(results_path),
-            "--no-progress",
+TIMING_KEYS = ("wall_clock_s", "planning_time_s", "mean_wall_clock_s", "mean_planning_time_s", "processes")
+
+
+def without_timings(value):
+    """A results tree less what depends on the machine's load (timings, the process count)."""
+    if isinstance(value, dict):
+        return {
+            key: without_timings(v)
+            for key, v in value.items()
+            if key not in TIMING_KEYS and key.removesuffix("_ci") not in TIMING_KEYS
+        }
+    if isinstance(value, list):
+        return [without_timings(v) for v in value]
+    return value
+
+
+@pytest.fixture(scope="module")
+def two_scene_runs(policy_files, tmp_path_factory):
+    """``evaluate.py --scenes 2 --replicas 2`` with both frameworks, in this process
+    (--workers 1) and in two worker processes: (results, printed Table I, results path) each."""
+    runs = {}
+    for workers in (1, 2):
+        folder = tmp_path_factory.mktemp(f"workers{workers}")
+        results_path = folder / "out" / "results.json"
+        arguments = [
+            "--scenes", "2", "--replicas", "2", "--workers", str(workers),
+            "--lowlevel-checkpoint", str(policy_files["lowlevel"]),
+            "--global-checkpoint", str(policy_files["global"]),
+            "--json", str(results_path), "--no-progress",
         ]
-    )
-    printed = capsys.readouterr().out
-    assert code == 0
-    assert "Table I" in printed and "A* + low-level RL" in printed and "Global RL" in printed
+        finished = subprocess.run(
+            [sys.executable, str(REPO / "evaluate.py"), *arguments],
+            capture_output=True, text=True, timeout=600,
+        )
+        assert finished.returncode == 0, finished.stderr
+        runs[workers] = (json.loads(results_path.read_text()), finished.stdout, results_path)
+    return runs
+
+
+def test_evaluate_cli_end_to_end_on_two_scenes(two_scene_runs):
+    results, printed, results_path = two_scene_runs[1]
+    assert "Table I: ours on 2 scenes x 2 replicas = 4 episodes" in printed
+    assert "A* + low-level RL" in printed and "Global RL" in printed and "collision-free" in printed
     assert "62.5" in printed and "53.07" in printed and "6.06" in printed
-    results = json.loads(results_path.read_text())
+    assert "Failed to import" not in printed
+    assert results["num_replicas"] == 2 and results["command"].startswith("python evaluate.py --scenes 2")
+    machine = results["machine"]
+    assert machine["cpu"] and set(machine["versions"]) >= {"mujoco", "mujoco-mjx", "jax", "numpy"}
     for framework in ("astar_lowlevel", "global_rl"):
         summary = results["frameworks"][framework]
-        assert 0.0 <= summary["success_rate"] <= 1.0
+        for key in ("success_rate", "collision_free_success_rate", "avg_apd", "avg_aad"):
+            assert key in summary and len(summary[f"{key}_ci"]) == 2
+        assert (summary["num_scenes"], summary["num_replicas"], summary["num_episodes"]) == (2, 2, 4)
+        assert 0.0 <= summary["collision_free_success_rate"] <= summary["success_rate"] <= 1.0
         assert 0.0 <= summary["avg_apd"] < 1.0 and 0.0 <= summary["avg_aad"] <= 2 * math.pi
-        assert [r["name"] for r in summary["per_scene"]] == ["s01", "s02"]
-        assert summary["avg_apd"] == pytest.approx(np.mean([r["apd"] for r in summary["per_scene"]]))
+        assert [s["name"] for s in summary["per_scene"]] == ["s01", "s02"]
+        episodes = [r for s in summary["per_scene"] for r in s["replicas"]]
+        assert [(r["name"], r["replica"]) for r in episodes] == [
+            ("s01", 0), ("s01", 1), ("s02", 0), ("s02", 1)]
+        assert summary["avg_apd"] == pytest.approx(np.mean([r["apd"] for r in episodes]))
+        # Replica 0 is the scene as written and keeps its trajectory for the figures.
+        first, second = summary["per_scene"][0]["replicas"]
+        assert first["target_start"] == pytest.approx(results["scenes"][0]["target"]["pose"], abs=1e-6)
+        assert "executed_path" in first and "executed_path" not in second
+        assert 0 < np.linalg.norm(np.subtract(second["target_start"][:2], first["target_start"][:2])) <= 1e-3
+        assert second["physics"]["friction"] != first["physics"]["friction"] == 1.1
     with Image.open(results_path.with_suffix(".png")) as image:
         assert image.format == "PNG" and image.width > 1000 and image.height > 250
     assert sorted(p.name for p in results_path.parent.iterdir()) == ["results.json", "results.png"]
 
 
+def test_worker_processes_give_the_results_of_one(two_scene_runs):
+    one, two = two_scene_runs[1][0], two_scene_runs[2][0]
+    assert two["processes"] == 2 and one["processes"] == 1
+    one["command"] = two["command"] = ""
+    assert without_timings(one) == without_timings(two)
+
+
 def test_scripted_run_skips_global_rl_with_a_note(tmp_path, capsys):
     results_path = tmp_path / "results.json"
     code = evaluate_cli.main(
-        ["--scenes", "1", "--policy", "scripted", "--json", str(results_path), "--no-progress"]
+        ["--scenes", "1", "--replicas", "1", "--policy", "scripted", "--json", str(results_path), "--no-progress"]
     )
     printed = capsys.readouterr().out
     assert code == 0 and "global RL skipped" in printed
@@ -185,13 +232,13 @@ def test_scripted_run_skips_global_rl_with_a_note(tmp_path, capsys):
 
 def test_random_scenes_are_generated_and_saved(tmp_path, capsys):
     results_path, scenes_path = tmp_path / "results.json", tmp_path / "random.json"
-    arguments = ["--random", "2", "--seed", "3", "--policy", "scripted", "--no-progress"]
+    arguments = ["--random", "2", "--seed", "3", "--replicas", "1", "--policy", "scripted", "--no-progress"]
     code = evaluate_cli.main(arguments + ["--json", str(results_path), "--save-scenes", str(scenes_path)])
     capsys.readouterr()
     assert code == 0
     assert load_scenes(scenes_path) == evaluation.make_scenes(2, 3)
     names = [
-        r["name"] for r in json.loads(results_path.read_text())["frameworks"]["astar_lowlevel"]["per_scene"]
+        s["name"] for s in json.loads(results_path.read_text())["frameworks"]["astar_lowlevel"]["per_scene"]
     ]
     assert names == ["r01", "r02"]
 
@@ -202,7 +249,7 @@ def test_video_is_rendered_where_opengl_works(tmp_path):
     scene_file = _scene_file(tmp_path, {"scenes": [scene]})
     results_path = tmp_path / "results.json"
     environment = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
-    arguments = ["--scene-file", str(scene_file), "--policy", "scripted", "--video", "--no-progress"]
+    arguments = ["--scene-file", str(scene_file), "--policy", "scripted", "--video", "--no-progress", "--replicas", "1"]
     finished = subprocess.run(
         [sys.executable, str(REPO / "evaluate.py"), *arguments, "--json", str(results_path)],
         capture_output=True,
@@ -223,7 +270,7 @@ def test_video_without_opengl_says_so_and_still_evaluates(tmp_path, capsys, monk
     monkeypatch.setattr(evaluate_cli, "choose_gl_backend", lambda: (None, list(evaluate_cli.GL_BACKENDS)))
     results_path = tmp_path / "results.json"
     code = evaluate_cli.main(
-        ["--scenes", "1", "--policy", "scripted", "--json", str(results_path), "--no-progress", "--video"]
+        ["--scenes", "1", "--replicas", "1", "--policy", "scripted", "--json", str(results_path), "--no-progress", "--video"]
     )
     printed = capsys.readouterr().out
     assert code == 0 and results_path.is_file()
@@ -405,6 +452,14 @@ def test_other_bad_arguments_exit_2(tmp_path, capsys):
     for flag, value in (("--collision-weight", "-1"), ("--planner-clearance", "nan")):
         code = evaluate_cli.main(["--scenes", "1", "--policy", "scripted", flag, value, "--json", str(results_path)])
         _assert_refused(code, capsys, results_path, f"{flag} must be a finite number >= 0")
+    for value in ("0", "-0.01", "inf"):
+        code = evaluate_cli.main(
+            ["--scenes", "1", "--policy", "scripted", "--disturbance-threshold", value, "--json", str(results_path)]
+        )
+        _assert_refused(code, capsys, results_path, "--disturbance-threshold must be a finite number > 0")
+    for flag in ("--replicas", "--workers"):
+        code = evaluate_cli.main(["--scenes", "1", "--policy", "scripted", flag, "0", "--json", str(results_path)])
+        _assert_refused(code, capsys, results_path, f"{flag} must be at least 1, got 0")
 
 
 def test_results_are_written_whole_or_not_at_all(tmp_path):

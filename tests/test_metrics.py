@@ -1,4 +1,5 @@
-"""Metrics: APD, AAD and yaw wrapping on constructed poses, intervals on known values."""
+"""Metrics: APD, AAD and yaw wrapping on constructed poses, intervals on known values, summaries
+over scenes and their replicas."""
 
 import math
 
@@ -9,9 +10,9 @@ from mjx_strike.metrics import (
     PAPER_TABLE_I,
     REQUIRED_KEYS,
     angular_disturbance,
+    clustered_proportion_interval,
     mean_interval,
     positional_disturbance,
-    student_t_critical,
     summarize,
     wilson_interval,
     wrap_angle,
@@ -70,14 +71,6 @@ def test_wilson_interval_on_known_values():
         wilson_interval(3, 2)
 
 
-def test_student_t_critical_values():
-    assert student_t_critical(1) == pytest.approx(12.706205, abs=1e-6)
-    assert student_t_critical(2) == pytest.approx(4.302653, abs=1e-6)
-    assert student_t_critical(11) == pytest.approx(2.200985, abs=1e-6)
-    assert student_t_critical(30, confidence=0.99) == pytest.approx(2.749996, abs=1e-6)
-    assert student_t_critical(200) == pytest.approx(1.971896, abs=1e-6)
-
-
 def test_mean_interval():
     mean, low, high = mean_interval([1.0, 2.0, 3.0, 4.0])
     half = 3.182446 * math.sqrt(5.0 / 3.0) / 2.0
@@ -85,6 +78,33 @@ def test_mean_interval():
     assert (low, high) == pytest.approx((2.5 - half, 2.5 + half), abs=1e-5)
     single = mean_interval([0.7])
     assert single[0] == 0.7 and math.isnan(single[1]) and math.isnan(single[2])
+    # Student's t critical values from tables: t(1) = 12.706205, t(11) = 2.200985 at 95 %.
+    assert mean_interval([0.0, 2.0])[2] == pytest.approx(1.0 + 12.706205 * 1.0, abs=1e-5)
+    twelve = np.arange(12.0)
+    half = 2.200985 * twelve.std(ddof=1) / math.sqrt(12)
+    assert mean_interval(twelve)[1:] == pytest.approx((5.5 - half, 5.5 + half), abs=1e-5)
+    with pytest.raises(ValueError, match="confidence"):
+        mean_interval([1.0, 2.0], confidence=1.0)
+
+
+def test_clustered_proportion_interval():
+    # One replica: Wilson's interval over scenes.
+    assert clustered_proportion_interval([1, 0, 1, 1], 1) == pytest.approx(wilson_interval(3, 4))
+    # Every scene at 100 %: nothing tells how alike replicas are, so a scene counts once.
+    assert clustered_proportion_interval([1.0] * 12, 8) == pytest.approx(wilson_interval(12, 12))
+    # Eight scenes whose rates are about as spread as independent trials would leave them: the
+    # design effect 8 * var(rates) / (p (1 - p)) = 8 * (0.25 / 7) / 0.25 = 8 / 7, so the 64
+    # episodes count as 64 / (8 / 7) = 56 trials.
+    assert clustered_proportion_interval([0.5] * 4 + [0.75, 0.25] * 2, 8) == pytest.approx(
+        wilson_interval(28, 56))
+    # Scenes that are all-or-nothing: replicas add nothing, 4 scenes count as 4 trials.
+    assert clustered_proportion_interval([1.0, 0.0, 1.0, 1.0], 8) == pytest.approx(wilson_interval(3, 4))
+    # In between: wider than counting 96 independent episodes, narrower than 12 trials.
+    rates = [7 / 8] + [1.0] * 9 + [6 / 8, 5 / 8]
+    low, high = clustered_proportion_interval(rates, 8)
+    naive = wilson_interval(round(96 * np.mean(rates)), 96)
+    per_scene = wilson_interval(round(12 * np.mean(rates)), 12)
+    assert per_scene[0] < low < naive[0] and low < np.mean(rates) < high
 
 
 def scene(success, apd, aad, strikes, max_move, **extra):
@@ -101,9 +121,12 @@ def test_summarize_on_a_hand_made_list():
         scene(True, 0.006, 0.1, 8, 0.012, name="s04", planning_time_s=0.004),
     ]
     summary = summarize(records)
-    assert summary["num_scenes"] == 4
+    assert (summary["num_scenes"], summary["num_replicas"], summary["num_episodes"]) == (4, 1, 4)
     assert summary["success_rate"] == 0.75
     assert summary["success_rate_ci"] == pytest.approx(wilson_interval(3, 4))
+    # s04 reached its goal but moved an obstacle 1.2 cm: not collision-free.
+    assert summary["collision_free_success_rate"] == 0.5
+    assert summary["collision_free_success_rate_ci"] == pytest.approx(wilson_interval(2, 4))
     assert summary["avg_apd"] == pytest.approx(0.015)
     assert summary["avg_aad"] == pytest.approx(0.3)
     assert summary["mean_strikes"] == pytest.approx(7.0)
@@ -120,9 +143,33 @@ def test_summarize_on_a_hand_made_list():
         low, high = summary[f"{name}_ci"]
         assert low <= summary[name] <= high
     assert summarize(records, disturbance_threshold=0.001)["disturbed_fraction"] == 0.75
+    assert summarize(records, disturbance_threshold=0.02)["collision_free_success_rate"] == 0.75
     # APD 0, 0.004, 0.05, 0.006: the t interval would reach below 0, which APD cannot.
     assert mean_interval([0.0, 0.004, 0.05, 0.006])[1] < 0
     assert summary["avg_apd_ci"][0] == 0.0
+    assert [s["name"] for s in summary["per_scene"]] == ["s01", "s02", "s03", "s04"]
+    assert summary["per_scene"][2]["replicas"] == [records[2]]
+
+
+def test_summarize_groups_replicas_by_scene():
+    # Two scenes, three replicas each, interleaved as a parallel run might hand them over.
+    a = [scene(True, apd, 0.0, 5, apd, name="a") for apd in (0.0, 0.003, 0.03)]
+    b = [scene(ok, 0.001, 0.1, strikes, 0.001, name="b") for ok, strikes in ((True, 6), (False, 9), (True, 9))]
+    summary = summarize([a[0], b[0], a[1], b[1], a[2], b[2]])
+    assert (summary["num_scenes"], summary["num_replicas"], summary["num_episodes"]) == (2, 3, 6)
+    first, second = summary["per_scene"]
+    assert first["name"] == "a" and first["replicas"] == a and second["replicas"] == b
+    assert first["apd"] == pytest.approx(0.011) and (first["apd_min"], first["apd_max"]) == (0.0, 0.03)
+    assert first["success_rate"] == 1.0 and first["collision_free_success_rate"] == pytest.approx(2 / 3)
+    assert second["success_rate"] == pytest.approx(2 / 3) and second["strikes"] == pytest.approx(8.0)
+    # Figures are means of the per-scene means; the interval is the t interval of those means.
+    assert summary["avg_apd"] == pytest.approx((0.011 + 0.001) / 2)
+    assert summary["avg_apd_ci"] == pytest.approx((0.0, mean_interval([0.011, 0.001])[2]))
+    assert summary["success_rate"] == pytest.approx(5 / 6)
+    assert summary["success_rate_ci"] == pytest.approx(clustered_proportion_interval([1.0, 2 / 3], 3))
+    assert summary["collision_free_success_rate"] == pytest.approx(4 / 6)
+    with pytest.raises(ValueError, match="as many replicas"):
+        summarize(a + b[:2])
 
 
 def test_summarize_refuses_incomplete_or_bad_records():
