@@ -6,8 +6,9 @@
 * ``global_rl``: the scene-aware agent strikes towards the goal on its own.
 
 Both run in :class:`~mjx_strike.mujoco_env.MujocoStrikeEnv` with the full arm. An episode gives a
-per-scene record (a dict, JSON-ready) with the keys ``metrics.summarize`` needs plus the paths and
-poses the figures draw; :func:`evaluate` runs the frameworks over scenes and summarises them.
+record (a dict, JSON-ready) with the keys ``metrics.summarize`` needs plus the poses and, for
+replica 0, the paths the figures draw; :func:`evaluate` runs the frameworks over replicas of the
+scenes (``mjx_strike.replicas``), in worker processes if asked, and summarises them.
 
 The shipped ``scenes/paper12.json`` is ``make_scenes(12, seed=12, prefix="s")`` rounded to 0.1 mm
 and 1e-4 rad: ten of its twelve straight paths are blocked.
@@ -634,7 +635,9 @@ def format_table(results: dict) -> str:
 
 def write_json(path, results: dict) -> None:
     with atomic_path(Path(path)) as temporary:
-        temporary.write_text(json.dumps(results, indent=1, allow_nan=False) + "\n", encoding="utf-8")
+        # Compact: a results file holds every replica of every scene.
+        text = json.dumps(results, separators=(",", ":"), allow_nan=False)
+        temporary.write_text(text + "\n", encoding="utf-8")
 
 
 # ----------------------------------------------------------------------------- figures

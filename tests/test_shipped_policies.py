@@ -1,4 +1,5 @@
-"""The shipped checkpoints still work: A* + the low-level striker on the 12 shipped scenes."""
+"""The shipped checkpoints still work: A* + the low-level striker on the 12 shipped scenes, with
+replicas, and every shipped file fits its network."""
 
 from pathlib import Path
 
@@ -14,15 +15,32 @@ LOWLEVEL = ROOT / "checkpoints" / "lowlevel.msgpack"
 GLOBAL = ROOT / "checkpoints" / "global.msgpack"
 
 
-def test_astar_with_the_shipped_lowlevel_policy_solves_the_shipped_scenes():
+@pytest.fixture(scope="module")
+def astar_on_shipped_scenes():
+    """A* + the shipped striker on the 12 shipped scenes, 8 replicas each: the Table I command."""
     policy = load_policy(LOWLEVEL, "lowlevel")
     scenes = load_scenes(evaluation.SCENES_PATH)[:12]
-    records = [evaluation.run_astar_lowlevel(scene, policy) for scene in scenes]
-    failures = [(r["name"], r["reason"]) for r in records if not r["success"]]
-    assert sum(r["success"] for r in records) >= 11, failures
-    # The paper's Table I figure for A* + low-level RL, which the default planner beats.
-    average_apd = np.mean([r["apd"] for r in records])
-    assert average_apd <= 6.06e-3, [(r["name"], round(r["apd"], 4)) for r in records]
+    results = evaluation.evaluate(scenes, {"astar_lowlevel": policy}, replicas=8, progress=False)
+    return results["frameworks"]["astar_lowlevel"]
+
+
+# Bounds on the replica means, measured at 100 % success, 96.9 % collision-free success
+# [89, 99] and Average APD 1.29e-3 [0.0, 2.8] (README, Table I). An episode is 1/96 of a rate and
+# one 39 mm shove (the largest seen in a replica) adds 0.41e-3 to the mean APD: the bounds leave
+# room for four chaotic failures, eleven collisions and a dozen such shoves beyond what was seen.
+MIN_SUCCESS = 0.95
+MIN_COLLISION_FREE = 0.85
+MAX_AVERAGE_APD = 6.06e-3  # the paper's Table I figure for A* + low-level RL
+
+
+def test_astar_with_the_shipped_lowlevel_policy_solves_the_shipped_scenes(astar_on_shipped_scenes):
+    summary = astar_on_shipped_scenes
+    assert summary["num_episodes"] == 96
+    worst = [(s["name"], s["success_rate"], s["collision_free_success_rate"], round(s["apd"], 4))
+             for s in summary["per_scene"] if s["collision_free_success_rate"] < 1]
+    assert summary["success_rate"] >= MIN_SUCCESS, worst
+    assert summary["collision_free_success_rate"] >= MIN_COLLISION_FREE, worst
+    assert summary["avg_apd"] <= MAX_AVERAGE_APD, worst
 
 
 @pytest.mark.parametrize("path, agent", [(LOWLEVEL, "lowlevel"), (GLOBAL, "global")])
