@@ -11,11 +11,18 @@ Two kinds of file, both carrying a format version and the agent:
 Arrays are stored flat, keyed by their path in the pytree (``jax.tree_util.keystr``), so that a
 mismatch can be reported by name. Files are written to a temporary file beside the target and
 moved into place with ``os.replace``: a reader never sees half a file.
+
+Both kinds carry a SHA-256 checksum of their content, verified on load, and neither is written or
+read with a NaN or an infinity in its floating-point arrays: a damaged or diverged network is
+refused by name instead of being trained on or evaluated. Files written before the checksum
+existed have none and load unverified.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +38,9 @@ CHECKPOINT_KIND = "mjx_strike.checkpoint"
 POLICY_KIND = "mjx_strike.policy"
 # How many mismatches an error message lists before it summarises the rest.
 MAX_LISTED_DIFFERENCES = 5
+# What each kind of file must hold besides its kind and format version, and where its arrays are.
+REQUIRED_FIELDS = {CHECKPOINT_KIND: ("agent", "config", "arrays"), POLICY_KIND: ("agent", "variables")}
+ARRAYS_FIELD = {CHECKPOINT_KIND: "arrays", POLICY_KIND: "variables"}
 
 
 class CheckpointError(Exception):
@@ -87,9 +97,54 @@ def unflatten_like(arrays: dict[str, np.ndarray], template, path) -> Any:
     return jax.tree_util.tree_unflatten(treedef, [arrays[jax.tree_util.keystr(p)] for p, _ in leaves])
 
 
-def _write_atomic(path: Path, payload: bytes) -> None:
+def nonfinite_arrays(arrays: dict[str, np.ndarray]) -> list[str]:
+    """The names of the floating-point arrays of ``arrays`` (flattened) holding a NaN or an
+    infinity."""
+    return sorted(
+        name
+        for name, array in arrays.items()
+        if np.issubdtype(np.asarray(array).dtype, np.inexact) and not np.all(np.isfinite(array))
+    )
+
+
+def describe_nonfinite(names: list[str]) -> str:
+    listed = ", ".join(names[:MAX_LISTED_DIFFERENCES])
+    hidden = len(names) - MAX_LISTED_DIFFERENCES
+    return f"non-finite values (NaN or infinity) in {listed}" + (f" and {hidden} more arrays" if hidden > 0 else "")
+
+
+def named_arrays(content: dict) -> dict[str, np.ndarray]:
+    """The arrays of a file's content by pytree path: a checkpoint stores them flat so, a policy
+    file nests its variables."""
+    if content["kind"] == CHECKPOINT_KIND:
+        return content["arrays"]
+    return flatten_arrays(content["variables"])
+
+
+def content_checksum(content: dict) -> str:
+    """SHA-256 (hex) of a file's content but its checksum: the other fields as canonical JSON,
+    then the path, dtype, shape and bytes of every array. It depends on the values alone, not on
+    how msgpack laid them out."""
+    arrays_field = ARRAYS_FIELD[content["kind"]]
+    digest = hashlib.sha256()
+    fields = {name: value for name, value in content.items() if name not in (arrays_field, "checksum")}
+    digest.update(json.dumps(fields, sort_keys=True).encode())
+    for name, array in sorted(named_arrays(content).items()):
+        array = np.ascontiguousarray(array)
+        digest.update(f"{name}|{array.dtype.str}|{array.shape}|".encode())
+        digest.update(array.reshape(-1).view(np.uint8))
+    return digest.hexdigest()
+
+
+def _write(path: Path, content: dict) -> None:
+    """Write ``content`` with its checksum atomically; ValueError naming ``path`` when its arrays
+    are not all finite."""
+    nonfinite = nonfinite_arrays(named_arrays(content))
+    if nonfinite:
+        raise ValueError(f"refusing to write {path}: {describe_nonfinite(nonfinite)}")
+    content = {**content, "checksum": content_checksum(content)}
     with atomic_path(path) as temporary:
-        temporary.write_bytes(payload)
+        temporary.write_bytes(serialization.msgpack_serialize(content))
 
 
 def _read(path: Path, kind: str) -> dict:
@@ -107,11 +162,27 @@ def _read(path: Path, kind: str) -> dict:
         raise CheckpointError(
             f"{path}: format version {content.get('format_version')!r}, this code reads version {FORMAT_VERSION}"
         )
+    missing = [name for name in REQUIRED_FIELDS[kind] if name not in content]
+    if missing:
+        raise CheckpointError(f"{path}: incomplete {kind} file, without {', '.join(missing)}")
+    if not isinstance(content[ARRAYS_FIELD[kind]], dict):
+        raise CheckpointError(f"{path}: its {ARRAYS_FIELD[kind]} are not a mapping of arrays")
+    if "checksum" in content:
+        try:
+            intact = content["checksum"] == content_checksum(content)
+        except (TypeError, ValueError):  # damage that left values JSON or numpy cannot take
+            intact = False
+        if not intact:
+            raise CheckpointError(f"{path}: checksum mismatch: the file is damaged or was altered")
+    nonfinite = nonfinite_arrays(named_arrays(content))
+    if nonfinite:
+        raise CheckpointError(f"{path}: {describe_nonfinite(nonfinite)}")
     return content
 
 
 def save_checkpoint(path, agent: str, config: dict, state_tree, metadata: dict | None = None) -> None:
-    """Write a resume checkpoint of ``state_tree`` (any pytree of arrays) atomically."""
+    """Write a resume checkpoint of ``state_tree`` (any pytree of arrays) atomically; ValueError
+    when an array holds a NaN or an infinity."""
     content = {
         "kind": CHECKPOINT_KIND,
         "format_version": FORMAT_VERSION,
@@ -120,12 +191,13 @@ def save_checkpoint(path, agent: str, config: dict, state_tree, metadata: dict |
         "metadata": metadata or {},
         "arrays": flatten_arrays(state_tree),
     }
-    _write_atomic(Path(path), serialization.msgpack_serialize(content))
+    _write(Path(path), content)
 
 
 def load_checkpoint(path) -> Checkpoint:
-    """Read a resume checkpoint; CheckpointError naming the file when it is missing, corrupt or of
-    another format version. Fit it to a state with :func:`unflatten_like`."""
+    """Read a resume checkpoint; CheckpointError naming the file when it is missing, corrupt,
+    incomplete, of another format version, or holds a NaN or an infinity. Fit it to a state with
+    :func:`unflatten_like`."""
     path = Path(path)
     content = _read(path, CHECKPOINT_KIND)
     return Checkpoint(
@@ -139,7 +211,8 @@ def load_checkpoint(path) -> Checkpoint:
 
 def save_policy(path, agent: str, variables: dict, config: dict, metadata: dict | None = None) -> None:
     """Write the network variables (``params`` and, for the global agent, ``batch_stats``) of
-    ``agent`` with the training config, atomically."""
+    ``agent`` with the training config, atomically; ValueError when a variable holds a NaN or an
+    infinity."""
     if agent not in networks.AGENTS:
         raise ValueError(f"unknown agent {agent!r}; expected one of {networks.AGENTS}")
     content = {
@@ -151,12 +224,13 @@ def save_policy(path, agent: str, variables: dict, config: dict, metadata: dict 
         "metadata": metadata or {},
         "variables": {name: jax.tree.map(np.asarray, jax.device_get(value)) for name, value in variables.items()},
     }
-    _write_atomic(Path(path), serialization.msgpack_serialize(content))
+    _write(Path(path), content)
 
 
 def read_policy(path) -> dict:
     """The whole content of a policy file (agent, network, config, metadata, variables), unchecked
-    against the networks; CheckpointError when missing, corrupt or of another format version."""
+    against the networks; CheckpointError when missing, corrupt, incomplete, of another format
+    version, or holding a NaN or an infinity."""
     return _read(Path(path), POLICY_KIND)
 
 

@@ -113,3 +113,77 @@ def test_policy_of_another_shape_is_refused(tmp_path):
     message = str(error.value)
     assert str(path) in message
     assert "['params']['hidden_1']['kernel'] has shape (128, 64), expected (128, 128)" in message
+
+
+def large_tree():
+    """A tree whose file is mostly array bytes, so that damage in its middle hits an array."""
+    return {"learner": {"w": jnp.linspace(-1.0, 1.0, 20_000, dtype=jnp.float32)}, "step": jnp.asarray(3, jnp.int32)}
+
+
+def flip_middle_bytes(path, count=2000):
+    data = bytearray(path.read_bytes())
+    middle = len(data) // 2 - count // 2
+    data[middle : middle + count] = bytes(b ^ 0xFF for b in data[middle : middle + count])
+    path.write_bytes(bytes(data))
+
+
+def test_damaged_files_fail_their_checksum(tmp_path):
+    checkpoint_path, policy_path = tmp_path / "checkpoint.msgpack", tmp_path / "policy.msgpack"
+    ckpt.save_checkpoint(checkpoint_path, "lowlevel", {"num_envs": 4}, large_tree(), {"seed": 0})
+    ckpt.save_policy(policy_path, "lowlevel", init_network("lowlevel", jax.random.PRNGKey(0)), {})
+    for path, load in ((checkpoint_path, ckpt.load_checkpoint), (policy_path, ckpt.read_policy)):
+        load(path)  # intact, with a checksum
+        flip_middle_bytes(path)
+        with pytest.raises(ckpt.CheckpointError) as error:
+            load(path)
+        assert str(path) in str(error.value) and "checksum mismatch" in str(error.value)
+
+
+def test_files_without_a_checksum_still_load(tmp_path):
+    """Files written before the checksum existed (the shipped ones among them) carry none."""
+    path = tmp_path / "policy.msgpack"
+    variables = init_network("lowlevel", jax.random.PRNGKey(0))
+    ckpt.save_policy(path, "lowlevel", variables, {})
+    content = serialization.msgpack_restore(path.read_bytes())
+    del content["checksum"]
+    path.write_bytes(serialization.msgpack_serialize(content))
+    loaded = ckpt.load_policy_variables(path, "lowlevel")
+    np.testing.assert_array_equal(loaded["params"]["q_values"]["kernel"], variables["params"]["q_values"]["kernel"])
+
+
+def test_nonfinite_networks_are_neither_written_nor_read(tmp_path):
+    variables = init_network("lowlevel", jax.random.PRNGKey(0))
+    variables["params"]["hidden_0"]["kernel"] = variables["params"]["hidden_0"]["kernel"].at[0, 0].set(jnp.nan)
+    path = tmp_path / "policy.msgpack"
+    with pytest.raises(ValueError, match=r"non-finite values \(NaN or infinity\) in \['params'\]\['hidden_0'\]\['kernel'\]"):
+        ckpt.save_policy(path, "lowlevel", variables, {})
+    tree = large_tree()
+    tree["learner"]["w"] = tree["learner"]["w"].at[5].set(jnp.inf)
+    with pytest.raises(ValueError, match="non-finite"):
+        ckpt.save_checkpoint(tmp_path / "checkpoint.msgpack", "lowlevel", {}, tree)
+    assert os.listdir(tmp_path) == []
+
+    # Files of NaN parameters written without the check (no checksum) are refused on reading.
+    policy = {"kind": ckpt.POLICY_KIND, "format_version": ckpt.FORMAT_VERSION, "agent": "lowlevel",
+              "config": {}, "metadata": {}, "variables": jax.device_get(variables)}  # fmt: skip
+    path.write_bytes(serialization.msgpack_serialize(policy))
+    with pytest.raises(ckpt.CheckpointError) as error:
+        ckpt.load_policy_variables(path, "lowlevel")
+    assert str(path) in str(error.value) and "['params']['hidden_0']['kernel']" in str(error.value)
+    checkpoint_path = tmp_path / "checkpoint.msgpack"
+    checkpoint = {"kind": ckpt.CHECKPOINT_KIND, "format_version": ckpt.FORMAT_VERSION, "agent": "lowlevel",
+                  "config": {}, "metadata": {}, "arrays": ckpt.flatten_arrays(tree)}  # fmt: skip
+    checkpoint_path.write_bytes(serialization.msgpack_serialize(checkpoint))
+    with pytest.raises(ckpt.CheckpointError) as error:
+        ckpt.load_checkpoint(checkpoint_path)
+    assert "non-finite values (NaN or infinity) in ['learner']['w']" in str(error.value)
+
+
+def test_incomplete_files_are_refused_by_name(tmp_path):
+    path = tmp_path / "checkpoint.msgpack"
+    path.write_bytes(serialization.msgpack_serialize({"kind": ckpt.CHECKPOINT_KIND, "format_version": 1, "agent": "x"}))
+    with pytest.raises(ckpt.CheckpointError) as error:
+        ckpt.load_checkpoint(path)
+    assert str(path) in str(error.value) and "incomplete mjx_strike.checkpoint file, without config, arrays" in str(
+        error.value
+    )
