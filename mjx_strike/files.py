@@ -1,8 +1,10 @@
-"""Files written whole or not at all: scene files, results, figures, checkpoints."""
+"""Files written whole or not at all (scene files, results, figures, checkpoints), and a lock file
+that keeps two runs out of one directory."""
 
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import os
 import tempfile
 from pathlib import Path
@@ -27,3 +29,48 @@ def atomic_path(path):
         with contextlib.suppress(FileNotFoundError):
             os.unlink(temporary)
         raise
+
+
+class LockHeld(Exception):
+    """Another process holds the lock file ``path``; ``pid`` is its process id (None when it has
+    not written it yet)."""
+
+    def __init__(self, path: Path, pid: int | None):
+        super().__init__(f"{path} is locked by process {pid if pid is not None else '(unknown)'}")
+        self.path = path
+        self.pid = pid
+
+
+@contextlib.contextmanager
+def exclusive_lock(path):
+    """Hold an exclusive ``flock`` on the file ``path`` for the block, with this process's pid
+    written in it; LockHeld at once when another process holds it. The kernel lets go of the lock
+    when the process dies, so a crashed holder never blocks the next one; the file is removed when
+    the block ends. It is written in place, not through :func:`atomic_path`: the lock belongs to
+    the file itself, which a replacement would swap away."""
+    path = Path(path)
+    while True:
+        descriptor = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.read(descriptor, 32).decode(errors="replace").strip()
+            os.close(descriptor)
+            raise LockHeld(path, int(holder) if holder.isdigit() else None) from None
+        # A holder removes the file before letting go; a lock taken on the removed file in between
+        # locks nothing, so take the file now at the path instead.
+        try:
+            current = os.path.samestat(os.fstat(descriptor), os.stat(path))
+        except FileNotFoundError:
+            current = False
+        if current:
+            break
+        os.close(descriptor)
+    try:
+        os.ftruncate(descriptor, 0)
+        os.write(descriptor, f"{os.getpid()}\n".encode())
+        yield
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(path)
+        os.close(descriptor)
