@@ -14,7 +14,12 @@ Writes into --out (default runs/AGENT):
 
 Evaluation runs every chunk, on a fixed set of --eval-episodes episodes, greedy, first episode of
 each environment only. On --resume, settings not given on the command line come from the
-checkpoint. Impossible settings end with exit code 2 before anything is written.
+checkpoint. Impossible settings (a --seed outside [0, 2^32), an --out that cannot be written or
+that another run holds, a damaged or non-finite checkpoint, a state too large for the memory) end
+with a one-line message and exit code 2 before anything is written; so does a run that runs out
+of memory before its first checkpoint, and one whose loss or network goes non-finite stops with
+exit code 2, keeping the last finite checkpoint. One run at a time holds --out (a lock file there,
+released when the run ends or dies).
 
 --devices N (default: all local devices) splits the environments, the replay buffer and every
 batch over N devices and averages the gradients over them; --num-envs, --eval-episodes,
@@ -25,8 +30,11 @@ started on.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
+import math
+import os
 import statistics
 import sys
 import time
@@ -35,12 +43,15 @@ from pathlib import Path
 import jax
 
 from mjx_strike import checkpoint as checkpoint_lib
-from mjx_strike import training_log
+from mjx_strike import files, training_log
 from mjx_strike.networks import AGENTS
 from mjx_strike.train import PAPER_BUDGET_STRIKES, TrainConfig, default_config, make_train
 
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
+# Seeds are 32-bit: jax.random.PRNGKey folds larger ones onto these.
+SEED_LIMIT = 2**32
+LOCK_NAME = "train.lock"
 
 # (flag, TrainConfig field or "dqn.<DQNConfig field>", type, help)
 SETTINGS = (
@@ -119,6 +130,11 @@ class UsageError(Exception):
     """An impossible setting: reported with exit code 2, and nothing is written."""
 
 
+class TrainingStopped(Exception):
+    """Training cannot go on (it diverged, or ran out of memory): reported in one line with exit
+    code 2; what was checkpointed before stays."""
+
+
 def resolve_config(args, base: TrainConfig) -> TrainConfig:
     """``base`` with the settings given on the command line."""
     top, learner = {}, {}
@@ -143,9 +159,31 @@ def resolve_config(args, base: TrainConfig) -> TrainConfig:
     return config
 
 
-def prepare(args):
-    """Everything checked before the output directory is touched: (config, checkpoint or None,
-    paths)."""
+def claim_output(out: Path, run_scope: contextlib.ExitStack) -> None:
+    """Create ``out`` if missing and lock it against other runs until ``run_scope`` closes; the
+    directories created here are removed again then if the run left nothing in them."""
+    created = [directory for directory in (out, *out.parents) if not directory.exists()]
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        run_scope.callback(remove_empty_directories, created)
+        run_scope.enter_context(files.exclusive_lock(out / LOCK_NAME))
+    except files.LockHeld as held:
+        raise UsageError(
+            f"--out {out} is in use by another training run (process {held.pid if held.pid is not None else 'unknown'})"
+        ) from None
+    except OSError as error:
+        raise UsageError(f"--out {out} cannot be written: {error.strerror}") from None
+
+
+def remove_empty_directories(directories) -> None:
+    for directory in directories:  # deepest first
+        with contextlib.suppress(OSError):
+            directory.rmdir()
+
+
+def prepare(args, run_scope: contextlib.ExitStack):
+    """Everything checked before training starts, with --out locked for the run: (config,
+    checkpoint or None, paths, trainer)."""
     agent = args.agent
     out = Path(args.out) if args.out else Path("runs") / (agent or "lowlevel")
     paths = {
@@ -157,8 +195,12 @@ def prepare(args):
         "config": out / "config.json",
         "throughput": out / "throughput.json",
     }
+    if args.seed is not None and not 0 <= args.seed < SEED_LIMIT:
+        raise UsageError(f"--seed must be in [0, {SEED_LIMIT - 1}], got {args.seed}")
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out} exists and is not a directory")
+    # Locked before the checkpoint is read: another run may be writing it.
+    claim_output(out, run_scope)
     resumed = None
     if args.resume:
         try:
@@ -191,16 +233,101 @@ def prepare(args):
                 "it, or choose another --out"
             )
         base = dataclasses.replace(default_config(agent or "lowlevel"), devices=jax.local_device_count())
-    return resolve_config(args, base), resumed, paths
+    config = resolve_config(args, base)
+    trainer = make_train(config)
+    shapes = trainer.state_shapes()
+    if resumed is not None:
+        check_fits(trainer, shapes, resumed)
+    check_state_fits_memory(config, shapes)
+    return config, resumed, paths, trainer
 
 
-def check_fits(trainer, resumed) -> None:
-    differences = checkpoint_lib.shape_differences(resumed.arrays, trainer.checkpoint_tree(trainer.state_shapes()))
+def check_fits(trainer, shapes, resumed) -> None:
+    differences = checkpoint_lib.shape_differences(resumed.arrays, trainer.checkpoint_tree(shapes))
     if differences:
         raise UsageError(
             f"cannot resume: {resumed.path} does not fit these settings (another --num-envs or "
             f"--buffer-size?): {checkpoint_lib.describe_differences(differences)}"
         )
+
+
+def host_available_bytes() -> int:
+    """Memory the host can give new allocations without swapping (MemAvailable where the kernel
+    reports it, else the free pages)."""
+    with contextlib.suppress(OSError, ValueError):
+        with open("/proc/meminfo") as meminfo:
+            for line in meminfo:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+
+
+def available_memory(devices) -> tuple[int, str] | None:
+    """(bytes free for new arrays, where) on ``devices``: the host's available memory for CPU
+    devices, which share it; the allocators' headroom summed over accelerators; None where an
+    accelerator does not report it."""
+    if devices[0].platform == "cpu":
+        return host_available_bytes(), "the host"
+    free = 0
+    for device in devices:
+        stats = device.memory_stats() or {}
+        if "bytes_limit" not in stats:
+            return None
+        free += stats["bytes_limit"] - stats.get("bytes_in_use", 0)
+    return free, f"{len(devices)} x {devices[0].device_kind}"
+
+
+def gigabytes(size: int) -> str:
+    return f"{size / 1e9:.2f} GB"
+
+
+def check_state_fits_memory(config: TrainConfig, shapes) -> None:
+    """Refuse a training state that cannot fit: a chunk holds its input and its output state at
+    once (nothing is donated), so twice the state is a lower bound of what training needs."""
+    available = available_memory(jax.devices()[: config.devices])
+    if available is None:
+        return
+    free, where = available
+    state_bytes = sum(leaf.size * leaf.dtype.itemsize for leaf in jax.tree.leaves(shapes))
+    if 2 * state_bytes > free:
+        raise UsageError(
+            f"--num-envs {config.num_envs} with --buffer-size {config.buffer_size} needs at least "
+            f"{gigabytes(2 * state_bytes)} (the training state, {gigabytes(state_bytes)}, twice while a chunk runs), "
+            f"but {where} has {gigabytes(free)} available: lower --num-envs or --buffer-size"
+        )
+
+
+def check_chunk_fits_memory(config: TrainConfig, trainer) -> None:
+    """Refuse, before it runs, a compiled chunk whose working memory cannot fit beside the state
+    already allocated."""
+    available = available_memory(jax.devices()[: config.devices])
+    if available is None:
+        return
+    free, where = available
+    needed = trainer.chunk_memory_bytes() * config.devices
+    if needed > free:
+        raise UsageError(
+            f"a training chunk of --num-envs {config.num_envs} needs {gigabytes(needed)} beyond its input state "
+            f"(XLA's estimate), but {where} has {gigabytes(free)} left: lower --num-envs"
+        )
+
+
+def strike_budget_note(config: TrainConfig) -> str | None:
+    """A note when whole chunks take more than twice the strikes asked for."""
+    planned = config.num_chunks * config.strikes_per_chunk
+    if planned <= 2 * config.total_strikes:
+        return None
+    return (
+        f"note: --total-strikes {config.total_strikes} rounds up to {config.num_chunks} chunk(s) of "
+        f"{config.strikes_per_chunk} strikes ({config.num_envs} environments x {config.strikes_per_iteration} "
+        f"x {config.iterations_per_chunk} iterations): {planned} strikes"
+    )
+
+
+def diverged(metrics) -> bool:
+    """Whether a chunk left NaN or infinity in the networks or the optimiser, or made updates with
+    a non-finite loss (a chunk without updates reports a NaN loss by design)."""
+    return not metrics["learner_finite"] or (metrics["learning_iterations"] > 0 and not math.isfinite(metrics["loss"]))
 
 
 def chunk_record(metrics, **extra) -> dict:
@@ -239,8 +366,13 @@ def measure_rollout(trainer, state, training_rates, path) -> dict:
         "rollout_only_strikes_per_s": rollout_rate,
         "ratio": training_rate / rollout_rate,
     }
-    path.write_text(json.dumps(result, indent=1) + "\n")
+    write_json(path, result)
     return result
+
+
+def write_json(path: Path, value) -> None:
+    with files.atomic_path(path) as temporary:
+        temporary.write_text(json.dumps(value, indent=1) + "\n")
 
 
 def main(argv=None) -> int:
@@ -252,14 +384,17 @@ def main(argv=None) -> int:
         return exit_request.code
     # MJX runs in float32; TF32 matrix products on GPUs break its physics.
     jax.config.update("jax_default_matmul_precision", "highest")
-    try:
-        config, resumed, paths = prepare(args)
-        trainer = make_train(config)
-        if resumed is not None:
-            check_fits(trainer, resumed)
-    except UsageError as error:
-        print(f"train.py: error: {error}", file=sys.stderr)
-        return EXIT_USAGE
+    with contextlib.ExitStack() as run_scope:
+        try:
+            config, resumed, paths, trainer = prepare(args, run_scope)
+            return train(args, config, resumed, paths, trainer, process_start)
+        except (UsageError, TrainingStopped) as error:
+            print(f"train.py: error: {error}", file=sys.stderr)
+            return EXIT_USAGE
+
+
+def train(args, config: TrainConfig, resumed, paths: dict, trainer, process_start: float) -> int:
+    """The training loop of ``main``, with --out held; returns the exit code."""
     from tqdm import tqdm
 
     agent = config.agent
@@ -269,20 +404,33 @@ def main(argv=None) -> int:
     def wall() -> float:
         return wall_offset + time.perf_counter() - process_start
 
-    paths["out"].mkdir(parents=True, exist_ok=True)
-    paths["config"].write_text(json.dumps({"agent": agent, "seed": metadata["seed"], **config.to_dict()}, indent=1) + "\n")
-    if resumed is None:
-        paths["metrics"].write_text("")
-    records = training_log.read_records(paths["metrics"])
+    records = training_log.read_records(paths["metrics"]) if resumed else []
     print(
         f"{agent} agent on {config.devices} x {jax.devices()[0].device_kind}: {config.num_envs} environments, "
         f"{config.strikes_per_chunk} strikes per chunk, up to {config.total_strikes} strikes -> {paths['out']}",
         file=sys.stderr,
     )
+    note = strike_budget_note(config)
+    if note:
+        print(note, file=sys.stderr)
 
     state = None
+    output_begun = False
+
+    def begin_output() -> None:
+        # config.json and a fresh run's metrics file wait for the first chunk or checkpoint, so
+        # that a run failing at its start leaves nothing behind.
+        nonlocal output_begun
+        if output_begun:
+            return
+        write_json(paths["config"], {"agent": agent, "seed": metadata["seed"], **config.to_dict()})
+        if resumed is None:
+            with files.atomic_path(paths["metrics"]) as temporary:
+                temporary.write_text("")
+        output_begun = True
 
     def save(current_state) -> None:
+        begin_output()
         metadata["wall_s"] = wall()
         checkpoint_lib.save_checkpoint(
             paths["checkpoint"], agent, config.to_dict(), trainer.checkpoint_tree(current_state), metadata
@@ -296,6 +444,7 @@ def main(argv=None) -> int:
         jax.block_until_ready(state)
         init_s = time.perf_counter() - started
         compile_s = trainer.compile_chunk(state)
+        check_chunk_fits_memory(config, trainer)
         strikes_done = int(state.strikes)
         best = metadata.get("best_eval_success", -1.0)
         total = config.num_chunks * config.strikes_per_chunk
@@ -315,8 +464,19 @@ def main(argv=None) -> int:
             new_state, metrics = pending
             metrics = jax.device_get(metrics)
             chunk_end_wall = wall()
+            if diverged(metrics):
+                kept = (
+                    f"{paths['checkpoint']} holds the last finite state ({int(state.strikes)} strikes)"
+                    if paths["checkpoint"].exists()
+                    else "no checkpoint was written"
+                )
+                raise TrainingStopped(
+                    f"training diverged in chunk {int(metrics['chunk'])}: the loss or the network went non-finite "
+                    f"(NaN or infinity); nothing of that chunk was saved and {kept}; a lower --learning-rate may help"
+                )
             # Dispatch the next chunk before the host work, so that the device stays busy.
             pending = trainer.run_chunk(new_state) if metrics["strikes"] < config.total_strikes else None
+            begin_output()
             chunk_s = chunk_end_wall - chunk_start_wall
             record = chunk_record(
                 metrics,
@@ -351,6 +511,12 @@ def main(argv=None) -> int:
                 print(json.dumps({k: record[k] for k in ("chunk", "strikes", "wall_s", "eval_success")}), file=sys.stderr)
             chunk_start_wall = chunk_end_wall
         progress.close()
+    except jax.errors.JaxRuntimeError as error:
+        if "RESOURCE_EXHAUSTED" not in str(error):
+            raise
+        raise TrainingStopped(
+            f"out of memory: {str(error).splitlines()[0]}; a smaller --num-envs or --buffer-size needs less"
+        ) from None
     except KeyboardInterrupt:
         if state is not None:
             save(state)

@@ -172,8 +172,8 @@ class TrainConfig:
             raise ValueError(f"discount must be in [0, 1], got {d.discount}")
         if not 0.0 < d.tau <= 1.0:
             raise ValueError(f"tau must be in (0, 1], got {d.tau}")
-        if not d.learning_rate > 0:
-            raise ValueError(f"learning_rate must be > 0, got {d.learning_rate}")
+        if not (math.isfinite(d.learning_rate) and d.learning_rate > 0):
+            raise ValueError(f"learning_rate must be a finite number > 0, got {d.learning_rate}")
         if not d.huber_delta > 0:
             raise ValueError(f"huber_delta must be > 0, got {d.huber_delta}")
         if not d.max_grad_norm > 0:
@@ -247,6 +247,12 @@ def raw_key(key: jax.Array) -> jax.Array:
     if jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
         return jax.random.key_data(key)
     return key
+
+
+def all_finite(tree) -> jax.Array:
+    """Whether every floating-point value in ``tree`` is finite (a bool scalar)."""
+    checks = [jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(tree) if jnp.issubdtype(x.dtype, jnp.inexact)]
+    return jnp.all(jnp.stack(checks))
 
 
 def _concat(a, b):
@@ -333,6 +339,13 @@ class Trainer:
     def state_shapes(self) -> TrainerState:
         """The shapes and dtypes of a TrainerState of this config (nothing is computed)."""
         return jax.eval_shape(self._init_impl, jax.random.PRNGKey(0))
+
+    def chunk_memory_bytes(self) -> int:
+        """Bytes a chunk allocates on each device besides its input state (its output state and
+        XLA's temporary buffers), as the compiled chunk reports them; compile it first
+        (:meth:`compile_chunk`)."""
+        analysis = self._chunk_compiled.memory_analysis()
+        return analysis.output_size_in_bytes + analysis.temp_size_in_bytes - analysis.alias_size_in_bytes
 
     @staticmethod
     def checkpoint_tree(state: TrainerState) -> dict:
@@ -587,6 +600,8 @@ class Trainer:
             "eval_strikes": jnp.mean(tracker["strikes"].astype(jnp.float32)),
             "eval_goal_distance": jnp.mean(tracker["goal_distance"]),
             "eval_obstacle_displacement": jnp.mean(tracker["obstacle_displacement"]),
+            # False once a NaN or an infinity has reached the networks or the optimiser.
+            "learner_finite": all_finite(state.learner),
         }
         for name in learn_metrics_shape:
             summary[name] = over_updates(outputs[name])

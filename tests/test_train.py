@@ -7,15 +7,19 @@ runs in-process): compiling MJX on a 2-core CPU costs tens of seconds per progra
 import dataclasses
 import importlib.util
 import os
+import subprocess
+import sys
 from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from flax import serialization
 
 from mjx_strike import checkpoint as ckpt
-from mjx_strike import heightmap, replay, training_log
+from mjx_strike import files, heightmap, replay, training_log
+from mjx_strike import train as train_lib
 from mjx_strike.dqn import DQNConfig, create_train_state
 from mjx_strike.env import EnvConfig
 from mjx_strike.networks import init_network
@@ -91,6 +95,7 @@ def assert_trees_equal(a, b):
         (dict(dqn=DQNConfig(discount=1.5)), "discount must be in [0, 1]"),
         (dict(dqn=DQNConfig(tau=0.0)), "tau must be in (0, 1]"),
         (dict(collision_penalty=-1.0), "collision_penalty must be a finite number >= 0"),
+        (dict(dqn=DQNConfig(learning_rate=float("inf"))), "learning_rate must be a finite number > 0"),
     ],
 )
 def test_impossible_configs_are_refused(change, message):
@@ -282,3 +287,151 @@ def test_cli_trains_is_interrupted_and_resumes(cli, trainer, trained, tmp_path, 
     assert sorted(os.listdir(out)) == sorted(
         ["checkpoint.msgpack", "config.json", "learning_curve.png", "metrics.jsonl", "policy.msgpack"]
     )
+
+
+def error_line(capsys) -> str:
+    """The one line of a refused run's stderr that reports the error; no traceback."""
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    lines = [line for line in err.splitlines() if line.startswith("train.py: error: ")]
+    assert len(lines) == 1, err
+    return lines[0]
+
+
+@pytest.mark.parametrize("seed", [-1, 2**32, 2**63])
+def test_cli_refuses_seeds_outside_32_bits(cli, tmp_path, capsys, seed):
+    # PRNGKey folds seeds onto 32 bits: -1 would train the run of 2**32 - 1, 2**32 that of 0.
+    out = tmp_path / "run"
+    assert cli.main([*TINY_FLAGS, "--seed", str(seed), "--out", str(out)]) == 2
+    assert f"--seed must be in [0, 4294967295], got {seed}" in error_line(capsys)
+    assert not out.exists()
+
+
+def test_cli_refuses_a_learning_rate_of_infinity(cli, tmp_path, capsys):
+    out = tmp_path / "run"
+    assert cli.main([*TINY_FLAGS, "--learning-rate", "inf", "--out", str(out)]) == 2
+    assert "learning_rate must be a finite number > 0, got inf" in error_line(capsys)
+    assert not out.exists()
+
+
+def test_cli_refuses_an_output_another_run_holds(cli, tmp_path, capsys):
+    out = tmp_path / "run"
+    out.mkdir()
+    lock = out / cli.LOCK_NAME
+    holder = subprocess.Popen([sys.executable, "-c", HOLD_LOCK, files.__file__, str(lock)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        assert cli.main([*TINY_FLAGS, "--out", str(out)]) == 2
+        assert f"--out {out} is in use by another training run (process {holder.pid})" in error_line(capsys)
+        assert os.listdir(out) == [cli.LOCK_NAME]
+    finally:
+        holder.kill()  # dies without letting go itself: the kernel drops its lock
+        holder.wait()
+    with files.exclusive_lock(lock):
+        assert lock.read_text() == f"{os.getpid()}\n"
+    assert os.listdir(out) == []
+
+
+# Another run holding a lock (mjx_strike/files.py alone, which starts faster than the package).
+HOLD_LOCK = """
+import importlib.util, sys, time
+spec = importlib.util.spec_from_file_location("files", sys.argv[1])
+files = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(files)
+with files.exclusive_lock(sys.argv[2]):
+    print("locked", flush=True)
+    time.sleep(120)
+"""
+
+
+@pytest.mark.parametrize("where", ["under a file", "in a read-only directory"])
+def test_cli_refuses_an_output_it_cannot_write(cli, tmp_path, capsys, where):
+    if where == "under a file":
+        (tmp_path / "file").write_text("")
+        out, reason = tmp_path / "file" / "run", "Not a directory"
+    else:
+        if os.geteuid() == 0:
+            pytest.skip("root writes into read-only directories")
+        (tmp_path / "readonly").mkdir(mode=0o555)
+        out, reason = tmp_path / "readonly" / "run", "Permission denied"
+    assert cli.main([*TINY_FLAGS, "--out", str(out)]) == 2
+    assert f"--out {out} cannot be written: {reason}" in error_line(capsys)
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("damage", ["incomplete", "flipped bytes", "non-finite"])
+def test_cli_refuses_a_damaged_checkpoint(cli, tmp_path, capsys, damage):
+    out = tmp_path / "run"
+    out.mkdir()
+    path = out / "checkpoint.msgpack"
+    tree = {"learner": {"w": np.linspace(-1.0, 1.0, 20_000, dtype=np.float32)}}
+    content = {"kind": ckpt.CHECKPOINT_KIND, "format_version": ckpt.FORMAT_VERSION, "agent": "lowlevel"}
+    if damage == "incomplete":
+        path.write_bytes(serialization.msgpack_serialize(content))
+        expected = "without config, arrays"
+    elif damage == "flipped bytes":
+        ckpt.save_checkpoint(path, "lowlevel", TINY.to_dict(), tree, {"seed": 0})
+        data = bytearray(path.read_bytes())
+        middle = len(data) // 2
+        data[middle - 1000 : middle + 1000] = bytes(b ^ 0xFF for b in data[middle - 1000 : middle + 1000])
+        path.write_bytes(bytes(data))
+        expected = "checksum mismatch"
+    else:
+        tree["learner"]["w"][7] = np.nan
+        content.update(config=TINY.to_dict(), metadata={"seed": 0}, arrays=ckpt.flatten_arrays(tree))
+        path.write_bytes(serialization.msgpack_serialize(content))
+        expected = "non-finite values (NaN or infinity) in ['learner']['w']"
+    before = path.read_bytes()
+    assert cli.main(["--out", str(out), "--resume", "--no-progress"]) == 2
+    line = error_line(capsys)
+    assert f"cannot resume: {path}" in line and expected in line
+    assert os.listdir(out) == ["checkpoint.msgpack"] and path.read_bytes() == before
+
+
+def test_cli_reports_running_out_of_memory_at_the_start_and_leaves_nothing(cli, tmp_path, capsys, monkeypatch):
+    def exhausted(self, key):
+        raise jax.errors.JaxRuntimeError("RESOURCE_EXHAUSTED: Out of memory while trying to allocate 9000000000 bytes.")
+
+    monkeypatch.setattr(train_lib.Trainer, "init", exhausted)
+    out = tmp_path / "deeper" / "run"
+    assert cli.main([*TINY_FLAGS, "--out", str(out)]) == 2
+    assert "out of memory: RESOURCE_EXHAUSTED: Out of memory while trying to allocate" in error_line(capsys)
+    assert os.listdir(tmp_path) == []
+
+
+def test_cli_refuses_a_state_that_cannot_fit_in_memory(cli, trainer, trained, tmp_path, capsys, monkeypatch):
+    out = tmp_path / "run"
+    assert cli.check_chunk_fits_memory(TINY, trainer) is None  # the tiny chunk fits this host
+    monkeypatch.setattr(cli, "available_memory", lambda devices: (100_000, "the host"))
+    assert cli.main([*TINY_FLAGS, "--out", str(out)]) == 2
+    line = error_line(capsys)
+    assert "--num-envs 4 with --buffer-size 64 needs at least" in line and "the host has 0.00 GB available" in line
+    assert not out.exists()
+    # The compiled chunk's own estimate, checked before it first runs.
+    with pytest.raises(cli.UsageError, match="a training chunk of --num-envs 4 needs .* beyond its input state"):
+        cli.check_chunk_fits_memory(TINY, trainer)
+
+
+def test_a_strike_total_rounded_up_more_than_twofold_is_noted(cli):
+    assert cli.strike_budget_note(TINY) is None  # 24 strikes: two whole chunks of 12
+    note = cli.strike_budget_note(dataclasses.replace(TINY, total_strikes=5))
+    assert note == "note: --total-strikes 5 rounds up to 1 chunk(s) of 12 strikes (4 environments x 1 x 3 iterations): 12 strikes"
+
+
+def test_cli_stops_a_diverging_run_and_keeps_the_last_finite_checkpoint(cli, trainer, trained, tmp_path, capsys):
+    """Parameters huge but finite load; the next chunk's updates overflow them into NaN."""
+    out = tmp_path / "run"
+    out.mkdir()
+    state = trained[0][1]
+    huge = state.replace(learner=state.learner.replace(params=jax.tree.map(lambda p: p * 1e30, state.learner.params)))
+    path = out / "checkpoint.msgpack"
+    ckpt.save_checkpoint(path, "lowlevel", TINY.to_dict(), trainer.checkpoint_tree(huge), {"seed": 0})
+    training_log.append_record(out / "metrics.jsonl", {"chunk": 1, "strikes": 12})
+    before = {name: (out / name).read_bytes() for name in os.listdir(out)}
+    assert cli.main(["--out", str(out), "--resume", "--no-progress"]) == 2
+    line = error_line(capsys)
+    assert "training diverged in chunk 2: the loss or the network went non-finite" in line
+    assert f"{path} holds the last finite state (12 strikes)" in line
+    # No policy of NaN parameters, no record of the diverged chunk, nothing new at all.
+    assert sorted(os.listdir(out)) == ["checkpoint.msgpack", "metrics.jsonl"]
+    assert {name: (out / name).read_bytes() for name in before} == before
