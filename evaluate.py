@@ -13,16 +13,21 @@ the results of one. Prints Table I beside the paper's numbers and further metric
 results as JSON (with the command, the machine and the package versions) and a PNG grid of
 top-down figures next to it (same name, .png), and with ``--video [SCENE]`` renders
 that scene's episodes (default: the first scene) where an OpenGL backend exists. Bad input (an
-invalid scene file, a missing or wrong checkpoint) ends with a one-line message and exit code 2,
-and writes nothing.
+invalid or empty scene file, a missing or wrong checkpoint, an impossible setting, an output that
+cannot be written) ends with a one-line message and exit code 2 before any episode runs, and
+writes nothing. Every finished episode is logged beside --json (NAME.episodes.jsonl, removed when
+the run completes): Ctrl-C writes the partial results of the scenes whose every replica finished,
+marked partial, and exits 130; the same command with --resume then runs only what is left.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import hashlib
 import math
 import os
+import re
 import shlex
 import subprocess
 import sys
@@ -41,6 +46,9 @@ _GL_PROBE = (
     "import mujoco; m = mujoco.MjModel.from_xml_string('<mujoco/>'); r = mujoco.Renderer(m, 8, 8);"
     " r.update_scene(mujoco.MjData(m)); r.render(); r.close()"
 )
+
+
+EXIT_INTERRUPTED = 130
 
 
 class BadInput(Exception):
@@ -125,6 +133,12 @@ def parse_args(argv=None) -> argparse.Namespace:
         help="an obstacle moved further than this disturbs the scene: the success is then not "
         "collision-free (default 0.01)",
     )
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="go on from an interrupted run of the same command: the episodes it finished "
+        "(logged beside --json, in NAME.episodes.jsonl) are not run again",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser.parse_args(argv)
 
@@ -158,11 +172,14 @@ def load_scenes(args):
 
     if args.scene_file is not None:
         try:
-            return scene_lib.load_scenes(args.scene_file)
+            scenes = scene_lib.load_scenes(args.scene_file)
         except OSError as error:
             raise BadInput(
                 f"scene file {args.scene_file}: cannot be read: {error.strerror or error}"
             ) from error
+        if not scenes:
+            raise BadInput(f"scene file {args.scene_file}: holds no scenes")
+        return scenes
     if args.random is not None:
         if args.random < 1:
             raise BadInput(f"--random needs at least 1 scene, got {args.random}")
@@ -247,11 +264,90 @@ def evaluation_config(evaluation, args):
     return config
 
 
+def safe_file_stem(name: str) -> str:
+    """A scene name as part of a file name: letters, digits, '.', '_' and '-' only, no leading dot,
+    at most 80 characters; a name that had to change gets a short hash of itself, so two names
+    never share a file."""
+    stem = re.sub(r"[^A-Za-z0-9._-]", "_", name).lstrip(".")[:80]
+    if stem != name:
+        stem = f"{stem}-{hashlib.sha256(name.encode()).hexdigest()[:8]}"
+    return stem
+
+
+def output_paths(args, recorders) -> list[Path]:
+    """Every file the run writes at its end, all inside --json's directory but --save-scenes."""
+    paths = [args.json, args.json.with_suffix(".png")]
+    for name, framework in recorders:
+        paths.append(args.json.parent / f"{args.json.stem}_{safe_file_stem(name)}_{framework}.mp4")
+    if args.save_scenes is not None:
+        paths.append(args.save_scenes)
+    return paths
+
+
+def check_outputs(paths) -> None:
+    """BadInput naming the first of ``paths`` that cannot be written; then no directory made for
+    the others is left either."""
+    from mjx_strike.files import check_writable, remove_directories
+
+    made = []
+    for path in paths:
+        try:
+            made = check_writable(path) + made
+        except OSError as error:
+            remove_directories(made)
+            raise BadInput(f"{path}: cannot be written: {error.strerror or error}") from error
+
+
+def run_identity(scenes, config, chosen, args) -> dict:
+    """What an episode log must match to be resumed: scenes, settings, replicas and policies
+    (each checkpoint by its content)."""
+    from mjx_strike.scene import scenes_to_json
+
+    policies = {}
+    for framework in chosen:
+        path = args.lowlevel_checkpoint if framework == "astar_lowlevel" else args.global_checkpoint
+        if args.policy == "scripted":
+            policies[framework] = "scripted"
+        else:
+            policies[framework] = hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    return {
+        "scenes": scenes_to_json(scenes)["scenes"],
+        "settings": dataclasses.asdict(config),
+        "replicas": args.replicas,
+        "policies": policies,
+    }
+
+
+def finish(evaluation, args, results, scenes, recorders, partial=False) -> list[Path]:
+    """Write the results (and, for a whole run, the figure, videos and scenes) under a lock on the
+    results' directory, so that two runs writing the same --json leave one run's files."""
+    from mjx_strike.files import directory_lock
+
+    results["command"] = " ".join(["python evaluate.py", *map(shlex.quote, args.argv)])
+    results["machine"] = evaluation.machine_description()
+    paths = output_paths(args, recorders)
+    with directory_lock(args.json.parent):
+        evaluation.write_json(args.json, results)
+        if partial:
+            return [args.json]
+        evaluation.draw_grid(paths[1], scenes, results)
+        written = paths[:2]
+        for recorder, path in zip(recorders.values(), paths[2:]):
+            written.append(recorder.save(path))
+    if args.save_scenes is not None:
+        from mjx_strike.scene import save_scenes
+
+        save_scenes(args.save_scenes, scenes)
+        written.append(args.save_scenes)
+    return written
+
+
 def run(args) -> int:
     video_backend, tried = choose_gl_backend() if args.video is not None else (None, [])
-    from mjx_strike import evaluation
+    from mjx_strike import episode_log, evaluation
     from mjx_strike.scene import SceneError
 
+    log_path = episode_log.log_path(args.json)
     try:
         config = evaluation_config(evaluation, args)
         scenes = with_physics(load_scenes(args), args)
@@ -263,48 +359,55 @@ def run(args) -> int:
             video_scene = args.video or names[0]
             if video_scene not in names:
                 raise BadInput(f"--video: no scene named {video_scene!r} (scenes: {', '.join(names)})")
-    except (SceneError, BadInput) as error:
+        recorders = {}
+        if video_scene is not None:
+            if video_backend is None:
+                tried_text = ", ".join(f"MUJOCO_GL={backend}" for backend in tried)
+                notes.append(f"--video: no OpenGL backend works here (tried {tried_text}); no video written")
+            else:
+                recorders = {(video_scene, framework): evaluation.VideoRecorder() for framework in chosen}
+        identity = run_identity(scenes, config, chosen, args)
+        finished = []
+        if args.resume and log_path.exists():
+            finished = episode_log.read(log_path, identity)
+            notes.append(f"--resume: {len(finished)} finished episodes taken from {log_path}")
+        check_outputs([*output_paths(args, recorders), log_path])
+    except (SceneError, BadInput, episode_log.EpisodeLogError) as error:
         print(f"evaluate.py: error: {error}", file=sys.stderr)
         return 2
-
-    recorders = {}
-    if video_scene is not None:
-        if video_backend is None:
-            tried_text = ", ".join(f"MUJOCO_GL={backend}" for backend in tried)
-            notes.append(f"--video: no OpenGL backend works here (tried {tried_text}); no video written")
-        else:
-            recorders = {(video_scene, framework): evaluation.VideoRecorder() for framework in chosen}
     for note in notes:
         print(f"note: {note}")
 
-    results = evaluation.evaluate(
-        scenes,
-        chosen,
-        config,
-        progress=not args.no_progress,
-        frame_hooks=recorders,
-        replicas=args.replicas,
-        workers=args.workers,
-    )
+    log = episode_log.EpisodeLog(log_path, identity, resume=bool(finished))
+    try:
+        results = evaluation.evaluate(
+            scenes,
+            chosen,
+            config,
+            progress=not args.no_progress,
+            frame_hooks=recorders,
+            replicas=args.replicas,
+            workers=args.workers,
+            finished=finished,
+            on_episode=log,
+        )
+    except evaluation.EvaluationInterrupted as interrupted:
+        log.close()
+        results = interrupted.results
+        results["notes"] = notes
+        print("\n" + evaluation.format_table(results))
+        written = finish(evaluation, args, results, scenes, {}, partial=True)
+        print(
+            f"\ninterrupted after {len(interrupted.records)} episodes; wrote the partial results to "
+            f"{written[0]}; the finished episodes stay in {log_path}: run the same command with "
+            "--resume to go on"
+        )
+        return EXIT_INTERRUPTED
     results["notes"] = notes
-    results["command"] = " ".join(["python evaluate.py", *map(shlex.quote, args.argv)])
-    results["machine"] = evaluation.machine_description()
     print()
     print(evaluation.format_table(results))
-
-    args.json.parent.mkdir(parents=True, exist_ok=True)
-    grid = args.json.with_suffix(".png")
-    evaluation.write_json(args.json, results)
-    evaluation.draw_grid(grid, scenes, results)
-    written = [args.json, grid]
-    for (name, framework), recorder in recorders.items():
-        written.append(recorder.save(args.json.parent / f"{args.json.stem}_{name}_{framework}.mp4"))
-    if args.save_scenes is not None:
-        from mjx_strike.scene import save_scenes
-
-        args.save_scenes.parent.mkdir(parents=True, exist_ok=True)
-        save_scenes(args.save_scenes, scenes)
-        written.append(args.save_scenes)
+    written = finish(evaluation, args, results, scenes, recorders)
+    log.remove()
     print(
         f"\nevaluated {len(scenes)} scenes x {args.replicas} replicas in "
         f"{results['wall_clock_s']:.1f} s ({results['processes']} processes); wrote "

@@ -22,6 +22,7 @@ import math
 import multiprocessing
 import os
 import shutil
+import signal
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
@@ -448,12 +449,29 @@ _worker_setup: tuple[dict[str, Policy], EvaluationConfig] | None = None
 
 def _start_worker(policies: dict[str, Policy], config: EvaluationConfig) -> None:
     global _worker_setup
+    # Ctrl-C reaches every process of the terminal: the main process alone handles it.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     _worker_setup = (policies, config)
 
 
 def _run_task_in_worker(task: _Task) -> dict:
     policies, config = _worker_setup
     return _run_task(task, policies[task.framework], config)
+
+
+class EvaluationInterrupted(Exception):
+    """Ctrl-C during :func:`evaluate`; ``results`` summarises the scenes whose every replica had
+    finished (``results["partial"]`` is True), ``records`` holds every finished episode."""
+
+    def __init__(self, results: dict, records: list[dict]):
+        super().__init__("evaluation interrupted")
+        self.results = results
+        self.records = records
+
+
+def episode_key(record: dict) -> tuple[str, str, int]:
+    """What identifies an episode of an evaluation: framework, scene name, replica index."""
+    return record["framework"], record["name"], record["replica"]
 
 
 def evaluate(
@@ -464,6 +482,8 @@ def evaluate(
     frame_hooks: dict[tuple[str, str], FrameHook] | None = None,
     replicas: int = 1,
     workers: int = 1,
+    finished: Sequence[dict] = (),
+    on_episode: Callable[[dict], None] | None = None,
 ) -> dict:
     """Run every framework in ``policies`` ({framework: policy}) on ``replicas`` replicas
     (``mjx_strike.replicas``) of every scene.
@@ -474,7 +494,9 @@ def evaluate(
 
     ``workers`` > 1 runs the episodes in that many processes; the policies must then pickle
     (those of ``mjx_strike.policies`` do). Episodes are independent and deterministic, so the
-    results are those of one process, in the same order.
+    results are those of one process, in the same order. ``finished`` holds records of episodes
+    run before (an interrupted evaluation's), which are not run again; ``on_episode`` is called
+    with every new record as it finishes. Ctrl-C raises :class:`EvaluationInterrupted`.
     """
     unknown = sorted(set(policies) - set(FRAMEWORKS))
     if unknown:
@@ -490,42 +512,72 @@ def evaluate(
         for index in range(replicas)
         for framework in policies
     ]
-    records: list[dict | None] = [None] * len(tasks)
-    bar = tqdm(total=len(tasks), desc="episodes", unit="episode", disable=not progress)
+    done = {episode_key(record): record for record in finished}
+    records = [done.get((task.framework, task.scene.name, task.replica)) for task in tasks]
+    bar = tqdm(total=len(tasks), initial=len(tasks) - records.count(None), desc="episodes",
+               unit="episode", disable=not progress)
 
     def hook_of(task: _Task):
         return frame_hooks.get((task.scene.name, task.framework)) if task.replica == 0 else None
 
-    pooled = {i for i, task in enumerate(tasks) if workers > 1 and hook_of(task) is None}
-    for i, task in enumerate(tasks):
-        if i not in pooled:
-            records[i] = _run_task(task, policies[task.framework], config, hook_of(task))
-            bar.update()
-    if pooled:
-        context = multiprocessing.get_context("spawn")  # JAX's threads do not survive a fork
-        with ProcessPoolExecutor(
-            min(workers, len(pooled)), context, initializer=_start_worker, initargs=(policies, config)
-        ) as pool:
-            futures = {pool.submit(_run_task_in_worker, tasks[i]): i for i in sorted(pooled)}
-            try:
-                for future in as_completed(futures):
-                    records[futures[future]] = future.result()
-                    bar.update()
-            except BaseException:
-                pool.shutdown(wait=False, cancel_futures=True)
-                raise
+    def finish(index: int, record: dict) -> None:
+        records[index] = record
+        if on_episode is not None:
+            on_episode(record)
+        bar.update()
+
+    to_run = [i for i, record in enumerate(records) if record is None]
+    pooled = [i for i in to_run if workers > 1 and hook_of(tasks[i]) is None]
+    processes = min(workers, len(pooled)) if pooled else 1
+    in_pool = set(pooled)
+    try:
+        for i in to_run:
+            if i not in in_pool:
+                finish(i, _run_task(tasks[i], policies[tasks[i].framework], config, hook_of(tasks[i])))
+        if pooled:
+            _run_in_workers(tasks, pooled, policies, config, processes, finish)
+    except KeyboardInterrupt:
+        bar.close()
+        kept = [record for record in records if record is not None]
+        results = _results(scenes, policies, kept, config, replicas, processes, began, partial=True)
+        raise EvaluationInterrupted(results, kept) from None
     bar.close()
+    return _results(scenes, policies, records, config, replicas, processes, began, partial=False)
+
+
+def _run_in_workers(tasks, indices, policies, config, processes, finish) -> None:
+    context = multiprocessing.get_context("spawn")  # JAX's threads do not survive a fork
+    with ProcessPoolExecutor(
+        processes, context, initializer=_start_worker, initargs=(policies, config)
+    ) as pool:
+        futures = {pool.submit(_run_task_in_worker, tasks[i]): i for i in indices}
+        try:
+            for future in as_completed(futures):
+                finish(futures[future], future.result())
+        except BaseException:
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+
+
+def _results(scenes, policies, records, config, replicas, processes, began, partial) -> dict:
+    """The results of the finished ``records`` (in task order): every framework summarised over
+    the scenes whose ``replicas`` replicas all finished (all of them unless ``partial``)."""
+    frameworks = {}
+    for framework in policies:
+        own = [record for record in records if record["framework"] == framework]
+        counts: dict[str, int] = {}
+        for record in own:
+            counts[record["name"]] = counts.get(record["name"], 0) + 1
+        complete = [record for record in own if counts[record["name"]] == replicas]
+        if complete:
+            frameworks[framework] = summarize_framework(framework, complete, config)
     return {
-        "frameworks": {
-            framework: summarize_framework(
-                framework, [r for r in records if r["framework"] == framework], config
-            )
-            for framework in policies
-        },
+        "frameworks": frameworks,
+        "partial": partial,
         "scenes": scene_lib.scenes_to_json(scenes)["scenes"],
         "settings": _jsonable(dataclasses.asdict(config)),
         "num_replicas": replicas,
-        "processes": min(workers, len(pooled)) if pooled else 1,
+        "processes": processes,
         "wall_clock_s": time.perf_counter() - began,
     }
 
@@ -574,6 +626,7 @@ def format_table(results: dict) -> str:
     scenes, replicas = first["num_scenes"], first["num_replicas"]
     threshold = 100 * results.get("settings", {}).get("disturbance_threshold", 0.01)
     lines = [
+        "PARTIAL: interrupted; the scenes whose every replica finished" if results.get("partial") else "",
         f"Table I: ours on {scenes} scenes x {replicas} replicas = {scenes * replicas} episodes "
         "(95% interval over scenes and replicas), the paper's on its own 12 scenes",
         f"{'':<19}| {'success %':^26}| {'collision-free %':^18}| {'Average APD x 1e-3':^31}"
@@ -627,7 +680,7 @@ def format_table(results: dict) -> str:
                 for s in spread
             )
             lines.append(f"{FRAMEWORK_LABELS[framework]:<19}| {worst}")
-    return "\n".join(lines)
+    return "\n".join(lines).lstrip("\n")
 
 
 # ----------------------------------------------------------------------------- files
@@ -697,7 +750,8 @@ def draw_episode(ax, scene: Scene, scene_summary: dict) -> None:
 
 
 def draw_grid(path, scenes: Sequence[Scene], results: dict) -> None:
-    """Every scene's episodes (one panel per framework, side by side) in one PNG grid."""
+    """Every scene's episodes (one panel per framework, side by side) in one PNG grid; the PNG's
+    Description names the command that made it, where the results give one."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -739,7 +793,9 @@ def draw_grid(path, scenes: Sequence[Scene], results: dict) -> None:
     )
     figure.tight_layout(rect=(0, 0.3 * legend_rows / (3.0 * rows + 0.7), 1, 1))
     with atomic_path(Path(path)) as temporary:
-        figure.savefig(temporary, dpi=90, format="png")
+        figure.savefig(
+            temporary, dpi=90, format="png", metadata={"Description": results.get("command", "")}
+        )
     plt.close(figure)
 
 

@@ -1,5 +1,6 @@
-"""Files written whole or not at all (scene files, results, figures, checkpoints), and a lock file
-that keeps two runs out of one directory."""
+"""Files written whole or not at all (scene files, results, figures, checkpoints), a lock file
+that keeps two runs out of one directory, and a directory lock that keeps files written together
+from one run."""
 
 from __future__ import annotations
 
@@ -74,3 +75,49 @@ def exclusive_lock(path):
         with contextlib.suppress(FileNotFoundError):
             os.unlink(path)
         os.close(descriptor)
+
+
+@contextlib.contextmanager
+def directory_lock(path):
+    """Hold an exclusive ``flock`` on the directory ``path`` for the block, waiting for any other
+    holder: files that belong together (a results file and its figure) written inside it come from
+    one process, never half from another. Nothing is left in the directory."""
+    descriptor = os.open(path, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        fcntl.flock(descriptor, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(descriptor)
+
+
+def check_writable(path) -> list[Path]:
+    """Raise OSError (with a message naming ``path``) unless a file can be written at ``path``:
+    not a directory, under directories that exist or can be made, and writable there. Makes the
+    missing directories and returns them, innermost first (none are left where it raises); leaves
+    no file behind."""
+    path = Path(path)
+    if path.is_dir():
+        raise IsADirectoryError(f"{path} is a directory")
+    missing = []
+    for parent in [path.parent, *path.parent.parents]:
+        if parent.exists():
+            if not parent.is_dir():
+                raise NotADirectoryError(f"{parent} is not a directory")
+            break
+        missing.append(parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        descriptor, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".probe")
+        os.close(descriptor)
+        os.unlink(name)
+    except OSError:
+        remove_directories(missing)
+        raise
+    return missing
+
+
+def remove_directories(directories) -> None:
+    """Remove the given directories, innermost first, where they are empty."""
+    for directory in directories:
+        with contextlib.suppress(OSError):
+            directory.rmdir()

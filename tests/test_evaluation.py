@@ -5,8 +5,11 @@ import importlib.util
 import json
 import math
 import os
+import re
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import jax
@@ -493,3 +496,130 @@ def test_a_blocked_favourite_strike_falls_back_to_the_next_executable_one(blocke
     assert episode.fallbacks == 1
     strict = evaluation._Episode(scene, env, evaluation.EvaluationConfig(executable_fallback=False))
     assert strict.choose(_RankedPolicy(), env.observe())[0] == 0
+
+
+# ----------------------------------------------------------------------------- faults
+
+
+def test_an_output_that_cannot_be_written_is_refused_before_any_episode(tmp_path, capsys):
+    a_file = tmp_path / "file"
+    a_file.write_text("")
+    a_directory = tmp_path / "taken"
+    a_directory.mkdir()
+    for results_path, fragment in ((a_directory, "is a directory"), (a_file / "r.json", "not a directory")):
+        code = evaluate_cli.main(["--scenes", "12", "--policy", "scripted", "--json", str(results_path)])
+        message = capsys.readouterr().err.strip()
+        assert code == 2 and message.startswith("evaluate.py: error:") and "\n" not in message
+        assert fragment in message and "Table I" not in message
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file", "taken"] and not list(a_directory.iterdir())
+    # A directory made for --json is taken away again when the output is refused.
+    code = evaluate_cli.main(
+        ["--scenes", "1", "--policy", "scripted", "--json", str(tmp_path / "new" / "r.json"),
+         "--save-scenes", str(a_file / "s.json")]
+    )
+    assert code == 2 and "not a directory" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file", "taken"]
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only directories")
+def test_a_read_only_output_directory_is_refused(tmp_path, capsys):
+    locked = tmp_path / "locked"
+    locked.mkdir(mode=0o555)
+    code = evaluate_cli.main(["--scenes", "1", "--policy", "scripted", "--json", str(locked / "r.json")])
+    assert code == 2 and "cannot be written" in capsys.readouterr().err
+
+
+def test_an_empty_scene_file_is_refused(tmp_path, capsys):
+    path = _scene_file(tmp_path, {"scenes": []})
+    results_path = tmp_path / "results.json"
+    code = evaluate_cli.main(["--scene-file", str(path), "--policy", "scripted", "--json", str(results_path)])
+    _assert_refused(code, capsys, results_path, str(path), "holds no scenes")
+
+
+def test_scene_names_make_safe_file_names_inside_the_output_directory(tmp_path):
+    names = ["../escaped", "x" * 300, "a/b", ".hidden", "s01"]
+    stems = [evaluate_cli.safe_file_stem(name) for name in names]
+    assert stems[-1] == "s01"
+    assert len(set(stems)) == len(stems)
+    for stem in stems:
+        assert re.fullmatch(r"[A-Za-z0-9._-]{1,100}", stem) and not stem.startswith(".")
+    args = evaluate_cli.parse_args(["--json", str(tmp_path / "out" / "r.json"), "--save-scenes", str(tmp_path / "s.json")])
+    recorders = {(name, "astar_lowlevel"): None for name in names}
+    paths = evaluate_cli.output_paths(args, recorders)
+    assert all(path.parent == tmp_path / "out" for path in paths[:-1])
+    for path in paths:
+        evaluate_cli.check_outputs([path])  # each can be created: no name is too long
+
+
+def test_the_episode_log_drops_a_torn_line_and_refuses_another_run(tmp_path):
+    from mjx_strike import episode_log
+
+    path = tmp_path / "r.episodes.jsonl"
+    identity = {"scenes": [{"name": "a"}], "replicas": 2}
+    log = episode_log.EpisodeLog(path, identity)
+    log({"framework": "astar_lowlevel", "name": "a", "replica": 0, "apd": 0.5})
+    log.close()
+    with open(path, "a") as torn:
+        torn.write('{"framework": "astar_lowlevel", "na')
+    assert [r["replica"] for r in episode_log.read(path, identity)] == [0]
+    log = episode_log.EpisodeLog(path, identity, resume=True)
+    log({"framework": "astar_lowlevel", "name": "a", "replica": 1, "apd": 0.25})
+    log.close()
+    assert [r["replica"] for r in episode_log.read(path, identity)] == [0, 1]
+    with pytest.raises(episode_log.EpisodeLogError, match="written by another evaluation"):
+        episode_log.read(path, {**identity, "replicas": 3})
+    path.write_text("not a log\n")
+    with pytest.raises(episode_log.EpisodeLogError, match="not an episode log"):
+        episode_log.read(path, identity)
+
+
+def test_ctrl_c_keeps_the_finished_episodes_and_resume_finishes_the_run(tmp_path, capsys):
+    results_path = tmp_path / "r.json"
+    log_path = tmp_path / "r.episodes.jsonl"
+    arguments = ["--scenes", "6", "--replicas", "2", "--workers", "1", "--policy", "scripted", "--no-progress"]
+    run = subprocess.Popen(
+        [sys.executable, str(REPO / "evaluate.py"), *arguments, "--json", str(results_path)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    deadline = time.monotonic() + 240
+    while time.monotonic() < deadline and (not log_path.exists() or len(log_path.read_text().splitlines()) < 4):
+        time.sleep(0.05)
+    run.send_signal(signal.SIGINT)
+    printed, errors = run.communicate(timeout=120)
+    assert run.returncode == 130, errors
+    assert "PARTIAL" in printed and "--resume" in printed and "Traceback" not in errors
+    partial = json.loads(results_path.read_text())
+    assert partial["partial"] is True
+    finished = [json.loads(line) for line in log_path.read_text().splitlines()[1:]]
+    assert 3 <= len(finished) < 12
+    summary = partial["frameworks"].get("astar_lowlevel")
+    complete = len(finished) // 2
+    assert (summary["num_scenes"] if summary else 0) == complete
+
+    code = evaluate_cli.main([*arguments, "--json", str(results_path), "--resume"])
+    assert code == 0 and f"--resume: {len(finished)} finished episodes" in capsys.readouterr().out
+    assert not log_path.exists()
+    resumed = json.loads(results_path.read_text())
+    assert resumed["partial"] is False
+    code = evaluate_cli.main([*arguments, "--json", str(tmp_path / "whole.json")])
+    capsys.readouterr()
+    whole = json.loads((tmp_path / "whole.json").read_text())
+    resumed["notes"] = whole["notes"] = resumed["command"] = whole["command"] = ""
+    assert without_timings(resumed) == without_timings(whole)
+
+
+def test_two_runs_into_one_results_file_leave_one_runs_json_and_png(tmp_path):
+    results_path = tmp_path / "r.json"
+    runs = [
+        subprocess.Popen(
+            [sys.executable, str(REPO / "evaluate.py"), "--random", "1", "--seed", str(seed), "--replicas", "1",
+             "--workers", "1", "--policy", "scripted", "--no-progress", "--json", str(results_path)],
+            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+        )
+        for seed in (1, 2)
+    ]
+    for run in runs:
+        assert run.wait(timeout=300) == 0, run.stderr.read()
+    command = json.loads(results_path.read_text())["command"]
+    with Image.open(results_path.with_suffix(".png")) as image:
+        assert image.info["Description"] == command
