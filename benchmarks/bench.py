@@ -1,7 +1,7 @@
 """Throughput of the push-by-strike environment against raw batched ``mjx.step``.
 
 For each task and batch size: compile time of a jitted rollout, strikes/s and physics steps/s of a
-random policy through ``mjx_strike.rollout``, and raw ``mjx.step`` steps/s of the same models and
+random policy through ``mjx_strike.envs.rollout``, and raw ``mjx.step`` steps/s of the same models and
 batch in the same run (driving the same strike motion, and with everything at rest), with the
 ratios. Prints a table and writes JSON.
 
@@ -17,7 +17,7 @@ import sys
 import time
 
 import jax
-from mujoco import mjx
+from mjx_strike.sim.mjx_backend import mjx
 
 from mjx_strike import EnvConfig, StrikeEnv, random_policy, rollout
 

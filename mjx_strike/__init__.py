@@ -1,28 +1,25 @@
-"""mjx_strike: push-by-strike tabletop manipulation at GPU speed on MuJoCo MJX."""
+"""mjx_strike: push-by-strike tabletop manipulation at GPU speed on MuJoCo MJX.
 
-import contextlib
-import io
-import sys
+The names below are loaded on first use, so that importing a command-line module (which must
+choose MuJoCo's OpenGL backend before MuJoCo is imported) does not import MuJoCo.
+"""
 
-# MJX prints "Failed to import warp" twice at import where its optional Warp backend is absent,
-# which this package does not use: keep those lines off every command's output, pass the rest on.
-with contextlib.redirect_stdout(io.StringIO()) as _mjx_import_output:
-    from mujoco import mjx  # noqa: F401
-sys.stdout.writelines(
-    line for line in _mjx_import_output.getvalue().splitlines(keepends=True)
-    if not line.startswith("Failed to import")
-)
+import importlib
 
-from mjx_strike.env import EnvConfig, State, StrikeEnv
-from mjx_strike.rollout import Transition, random_policy, rollout
-from mjx_strike.strike import StrikeConfig
+_EXPORTS = {
+    "EnvConfig": "mjx_strike.envs.strike_env",
+    "State": "mjx_strike.envs.strike_env",
+    "StrikeEnv": "mjx_strike.envs.strike_env",
+    "Transition": "mjx_strike.envs.rollout",
+    "random_policy": "mjx_strike.envs.rollout",
+    "rollout": "mjx_strike.envs.rollout",
+    "StrikeConfig": "mjx_strike.core.strike",
+}
 
-__all__ = [
-    "EnvConfig",
-    "State",
-    "StrikeConfig",
-    "StrikeEnv",
-    "Transition",
-    "random_policy",
-    "rollout",
-]
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name):
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(_EXPORTS[name]), name)
+    raise AttributeError(f"module 'mjx_strike' has no attribute {name!r}")

@@ -2,7 +2,7 @@
 
 import pytest
 
-from mjx_strike.scene import Obstacle, Scene
+from mjx_strike.scene.schema import Obstacle, Scene
 
 
 @pytest.fixture(scope="session")

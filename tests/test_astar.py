@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from mjx_strike.astar import (
+from mjx_strike.evaluation.astar import (
     NoPathError,
     Plan,
     collision_cost,

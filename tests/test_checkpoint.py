@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from flax import serialization
 
-from mjx_strike import checkpoint as ckpt
-from mjx_strike.networks import init_network
+from mjx_strike.agent import checkpoint as ckpt
+from mjx_strike.agent.networks import init_network
 
 
 def example_tree():
@@ -55,7 +55,7 @@ def test_unreadable_checkpoints_are_refused_by_name(tmp_path, content):
         expected = "format version 999"
     elif content == "policy":
         ckpt.save_policy(path, "lowlevel", init_network("lowlevel", jax.random.PRNGKey(0)), {})
-        expected = "not a mjx_strike.checkpoint file"
+        expected = "not a mjx_strike.agent.checkpoint file"
     elif content is None:
         expected = "no such file"
     else:
@@ -184,6 +184,6 @@ def test_incomplete_files_are_refused_by_name(tmp_path):
     path.write_bytes(serialization.msgpack_serialize({"kind": ckpt.CHECKPOINT_KIND, "format_version": 1, "agent": "x"}))
     with pytest.raises(ckpt.CheckpointError) as error:
         ckpt.load_checkpoint(path)
-    assert str(path) in str(error.value) and "incomplete mjx_strike.checkpoint file, without config, arrays" in str(
+    assert str(path) in str(error.value) and "incomplete mjx_strike.agent.checkpoint file, without config, arrays" in str(
         error.value
     )

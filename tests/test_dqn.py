@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_strike.dqn import (
+from mjx_strike.agent.dqn import (
     DQNConfig,
     create_train_state,
     double_dqn_targets,
@@ -15,8 +15,8 @@ from mjx_strike.dqn import (
     masked_huber_loss,
     online_variables,
 )
-from mjx_strike.networks import NUM_ACTIONS, apply_q, init_network, make_network
-from mjx_strike.replay import replay_add_batch, replay_init, replay_sample
+from mjx_strike.agent.networks import NUM_ACTIONS, apply_q, init_network, make_network
+from mjx_strike.agent.replay import replay_add_batch, replay_init, replay_sample
 
 CONFIG = DQNConfig(batch_size=128, epsilon_decay_steps=1000)
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from mjx_strike import EnvConfig, StrikeEnv, random_policy, rollout
-from mjx_strike.networks import LowLevelQNetwork
-from mjx_strike.dqn import epsilon_greedy
+from mjx_strike.agent.dqn import epsilon_greedy
+from mjx_strike.agent.networks import LowLevelQNetwork
 
 N = 16
 

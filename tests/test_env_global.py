@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from mjx_strike import EnvConfig, StrikeEnv
-from mjx_strike.model import KIND_BOX
+from mjx_strike.sim.model import KIND_BOX
 
 N = 2
 

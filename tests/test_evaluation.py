@@ -1,7 +1,6 @@
 """Evaluation: shipped and generated scenes, episodes, policies, evaluate.py end to end, bad input."""
 
 import copy
-import importlib.util
 import json
 import math
 import os
@@ -17,13 +16,13 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from mjx_strike import checkpoint, evaluation, metrics, networks, policies
-from mjx_strike.scene import load_scenes
+from mjx_strike import evaluate as evaluate_cli
+from mjx_strike import evaluation
+from mjx_strike.agent import checkpoint, networks
+from mjx_strike.evaluation import episodes, metrics, policies, video
+from mjx_strike.scene.schema import load_scenes
 
 REPO = Path(__file__).resolve().parent.parent
-_spec = importlib.util.spec_from_file_location("evaluate_cli", REPO / "evaluate.py")
-evaluate_cli = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(evaluate_cli)
 
 VALID_SCENE = {
     "name": "a",
@@ -284,7 +283,7 @@ def test_video_without_opengl_says_so_and_still_evaluates(tmp_path, capsys, monk
 
 
 def test_video_recorder_writes_a_gif_without_ffmpeg(tmp_path, monkeypatch):
-    monkeypatch.setattr(evaluation.shutil, "which", lambda name: None)
+    monkeypatch.setattr(video.shutil, "which", lambda name: None)
     recorder = evaluation.VideoRecorder(width=32, height=24)
     recorder.frames = [np.full((24, 32, 3), value, np.uint8) for value in (0, 120, 250)]
     written = recorder.save(tmp_path / "clip.mp4")
@@ -485,16 +484,16 @@ class _RankedPolicy:
 
 
 def test_a_blocked_favourite_strike_falls_back_to_the_next_executable_one(blocked_scene):
-    from mjx_strike.mujoco_env import MujocoStrikeEnv
+    from mjx_strike.envs.mujoco_twin import MujocoStrikeEnv
 
     scene = blocked_scene
     config = evaluation.EvaluationConfig()
     env = MujocoStrikeEnv(scene, config.env_config("lowlevel"))
     assert env.plan_motion(0).status == "blocked"
-    episode = evaluation._Episode(scene, env, config)
+    episode = episodes._Episode(scene, env, config)
     assert episode.choose(_RankedPolicy(), env.observe())[0] == 4
     assert episode.fallbacks == 1
-    strict = evaluation._Episode(scene, env, evaluation.EvaluationConfig(executable_fallback=False))
+    strict = episodes._Episode(scene, env, evaluation.EvaluationConfig(executable_fallback=False))
     assert strict.choose(_RankedPolicy(), env.observe())[0] == 0
 
 
@@ -552,7 +551,7 @@ def test_scene_names_make_safe_file_names_inside_the_output_directory(tmp_path):
 
 
 def test_the_episode_log_drops_a_torn_line_and_refuses_another_run(tmp_path):
-    from mjx_strike import episode_log
+    from mjx_strike.evaluation import episode_log
 
     path = tmp_path / "r.episodes.jsonl"
     identity = {"scenes": [{"name": "a"}], "replicas": 2}

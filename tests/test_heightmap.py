@@ -12,7 +12,7 @@ import jax
 import numpy as np
 import pytest
 
-from mjx_strike.heightmap import (
+from mjx_strike.core.heightmap import (
     SHAPE_BOX,
     SHAPE_CYLINDER,
     as_network_input,

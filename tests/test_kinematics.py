@@ -4,8 +4,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjx_strike import kinematics, model as model_lib
-from mjx_strike.scene import TABLE_HALF_EXTENT
+from mjx_strike.core import kinematics
+from mjx_strike.scene.schema import TABLE_HALF_EXTENT
+from mjx_strike.sim import model as model_lib
 
 
 @pytest.fixture(scope="module")

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from mjx_strike.metrics import (
+from mjx_strike.evaluation.metrics import (
     PAPER_TABLE_I,
     REQUIRED_KEYS,
     angular_disturbance,

@@ -3,11 +3,11 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
-from mujoco import mjx
+from mjx_strike.sim.mjx_backend import mjx
 from mujoco.mjx._src import collision_driver
 
-from mjx_strike import model as model_lib
-from mjx_strike.model import KIND_BOX, KIND_CYLINDER, ObjectParams
+from mjx_strike.sim import model as model_lib
+from mjx_strike.sim.model import KIND_BOX, KIND_CYLINDER, ObjectParams
 
 
 def params():

@@ -3,7 +3,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_strike.networks import (
+from mjx_strike.agent.networks import (
     GlobalQNetwork,
     LowLevelQNetwork,
     apply_q,

@@ -18,10 +18,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_strike import metrics
-from mjx_strike.env import EnvConfig, StrikeEnv
-from mjx_strike.mujoco_env import MujocoStrikeEnv, scene_to_params
-from mjx_strike.scene import TARGET_SIZE_RANGES, Scene
+from mjx_strike.envs.mujoco_twin import MujocoStrikeEnv, scene_to_params
+from mjx_strike.envs.strike_env import EnvConfig, StrikeEnv
+from mjx_strike.evaluation import metrics
+from mjx_strike.scene.schema import TARGET_SIZE_RANGES, Scene
 
 NUM_CASES = 8
 

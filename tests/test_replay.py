@@ -3,7 +3,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_strike.replay import replay_add_batch, replay_init, replay_sample
+from mjx_strike.agent.replay import replay_add_batch, replay_init, replay_sample
 
 CAPACITY = 7
 INSERT_BATCH = 3

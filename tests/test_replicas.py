@@ -5,10 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from mjx_strike import evaluation, replicas
-from mjx_strike.mujoco_env import ObjectDefaults
-from mjx_strike.replicas import Perturbation
-from mjx_strike.scene import Obstacle, Scene, SceneError, load_scenes, validate_scene
+from mjx_strike import evaluation
+from mjx_strike.envs.mujoco_twin import ObjectDefaults
+from mjx_strike.scene import replicas
+from mjx_strike.scene.replicas import Perturbation
+from mjx_strike.scene.schema import Obstacle, Scene, SceneError, load_scenes, validate_scene
 
 
 @pytest.fixture(scope="module")

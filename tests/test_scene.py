@@ -7,7 +7,7 @@ import os
 import numpy as np
 import pytest
 
-from mjx_strike.scene import (
+from mjx_strike.scene.schema import (
     OBSTACLE_SHAPES,
     OBSTACLE_SIZE_RANGES,
     SHAPE_IDS,

@@ -5,21 +5,20 @@ The device count is fixed when JAX starts, so the sharded checks run in a subpro
 command-line checks. The subprocess compiles one sharded chunk (about 45 s on a 2-core CPU).
 """
 
-import importlib.util
 import os
 import subprocess
 import sys
 import textwrap
-from pathlib import Path
 
 SHARDED_CHECKS = textwrap.dedent(
     """
     import dataclasses, sys
     import jax, jax.numpy as jnp, numpy as np
     from jax.sharding import Mesh, PartitionSpec as P
-    from mjx_strike import checkpoint as ckpt
-    from mjx_strike import dqn, networks
-    from mjx_strike.train import TrainConfig, make_train
+    from mjx_strike.agent import checkpoint as ckpt
+    from mjx_strike.agent import dqn
+    from mjx_strike.agent import networks
+    from mjx_strike.agent.train import TrainConfig, make_train
 
     assert jax.device_count() == 4
     config = TrainConfig(
@@ -104,15 +103,9 @@ def test_sharded_update_matches_one_device_and_sharded_chunks_run(tmp_path):
     assert "sharded checks passed" in result.stdout
 
 
-def load_cli():
-    spec = importlib.util.spec_from_file_location("train_cli", Path(__file__).resolve().parent.parent / "train.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_cli_refuses_impossible_device_counts_and_writes_nothing(tmp_path, capsys):
-    cli = load_cli()
+    from mjx_strike import train as cli
+
     out = tmp_path / "run"
     assert cli.main(["--devices", "0", "--out", str(out)]) == 2
     assert "devices must be a positive integer, got 0" in capsys.readouterr().err

@@ -2,8 +2,8 @@ import jax
 import numpy as np
 import pytest
 
-from mjx_strike import strike
-from mjx_strike.strike import FOOTPRINT_POINTS, StrikeConfig
+from mjx_strike.core import strike
+from mjx_strike.core.strike import FOOTPRINT_POINTS, StrikeConfig
 
 SIZE = np.array([0.10, 0.08, 0.03], np.float32)
 

@@ -5,11 +5,9 @@ runs in-process): compiling MJX on a 2-core CPU costs tens of seconds per progra
 """
 
 import dataclasses
-import importlib.util
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -17,13 +15,16 @@ import numpy as np
 import pytest
 from flax import serialization
 
-from mjx_strike import checkpoint as ckpt
-from mjx_strike import files, heightmap, replay, training_log
-from mjx_strike import train as train_lib
-from mjx_strike.dqn import DQNConfig, create_train_state
-from mjx_strike.env import EnvConfig
-from mjx_strike.networks import init_network
-from mjx_strike.train import ONE_SHOT_COMPILER_OPTIONS, TrainConfig, make_train
+from mjx_strike import files
+from mjx_strike import train as train_cli
+from mjx_strike.agent import checkpoint as ckpt
+from mjx_strike.agent import replay, training_log
+from mjx_strike.agent import train as train_lib
+from mjx_strike.agent.dqn import DQNConfig, create_train_state
+from mjx_strike.agent.networks import init_network
+from mjx_strike.agent.train import ONE_SHOT_COMPILER_OPTIONS, TrainConfig, make_train
+from mjx_strike.core import heightmap
+from mjx_strike.envs.strike_env import EnvConfig
 
 TINY = TrainConfig(
     agent="lowlevel",
@@ -46,13 +47,6 @@ TINY_FLAGS = [
 ]  # fmt: skip
 
 
-def load_cli():
-    spec = importlib.util.spec_from_file_location("train_cli", Path(__file__).resolve().parent.parent / "train.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 @pytest.fixture(scope="module")
 def trainer():
     return make_train(TINY)
@@ -72,7 +66,7 @@ def trained(trainer):
 
 @pytest.fixture(scope="module")
 def cli():
-    return load_cli()
+    return train_cli
 
 
 def params_of(state):

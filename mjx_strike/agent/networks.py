@@ -18,7 +18,7 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from mjx_strike.strike import NUM_ACTIONS
+from mjx_strike.core.strike import NUM_ACTIONS
 
 POSE_GOAL_DIM = 6
 HEIGHTMAP_SHAPE = (224, 224, 1)

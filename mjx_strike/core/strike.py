@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from mjx_strike import kinematics
+from mjx_strike.core import kinematics
 
 NUM_ACTIONS = 16
 

@@ -20,10 +20,12 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 from flax import struct
-from mujoco import mjx
+from mjx_strike.sim.mjx_backend import mjx
 
-from mjx_strike import heightmap, model as model_lib, strike as strike_lib
-from mjx_strike.scene import TABLE_HALF_EXTENT, TARGET_SIZE_RANGES, OBSTACLE_SIZE_RANGES
+from mjx_strike.core import heightmap
+from mjx_strike.core import strike as strike_lib
+from mjx_strike.scene.schema import OBSTACLE_SIZE_RANGES, TABLE_HALF_EXTENT, TARGET_SIZE_RANGES
+from mjx_strike.sim import model as model_lib
 
 TASKS = ("lowlevel", "global")
 
@@ -112,7 +114,7 @@ def free_joint_qpos(pose, height):
     )
 
 
-def strike_outcome(config: "EnvConfig", target_before, target_after, target_z, obstacles_before, obstacles_after, goal):
+def strike_outcome(config: EnvConfig, target_before, target_after, target_z, obstacles_before, obstacles_after, goal):
     """What one strike earned, shared by the MJX environment and its plain-MuJoCo twin.
 
     Poses are (x, y, yaw); ``target_z`` is the target centre's height after the strike.

@@ -14,10 +14,11 @@ import itertools
 import json
 import math
 import os
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from numbers import Integral, Real
 from pathlib import Path
-from typing import Any, Callable, Iterator, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -242,7 +243,7 @@ def _cube_sides_problem(size: tuple[float, ...]) -> str | None:
 
 
 # Shape-specific rules beyond the per-component ranges.
-_EXTRA_SIZE_RULES: dict[str, Callable[[tuple[float, ...]], "str | None"]] = {"cube": _cube_sides_problem}
+_EXTRA_SIZE_RULES: dict[str, Callable[[tuple[float, ...]], str | None]] = {"cube": _cube_sides_problem}
 
 
 def _size_check(ranges: dict[str, tuple[float, float]], extra_rule: Callable | None = None) -> Check:

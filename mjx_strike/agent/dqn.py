@@ -2,7 +2,7 @@
 
 A batch of transitions is a dict:
 
-    obs        observation pytree at s (see `mjx_strike.networks`), leading axis B
+    obs        observation pytree at s (see `mjx_strike.agent.networks`), leading axis B
     action     int32 [B], the strike taken
     reward     float32 [B]
     next_obs   observation pytree at s', the true next state
@@ -33,7 +33,7 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from mjx_strike.networks import apply_q
+from mjx_strike.agent.networks import apply_q
 
 
 @dataclasses.dataclass(frozen=True)
@@ -75,7 +75,7 @@ def make_optimizer(config: DQNConfig) -> optax.GradientTransformation:
 
 def create_train_state(variables: dict, config: DQNConfig) -> TrainState:
     """A train state whose target network starts as a copy of `variables`
-    (from `mjx_strike.networks.init_network`)."""
+    (from `mjx_strike.agent.networks.init_network`)."""
     params = variables["params"]
     batch_stats = variables.get("batch_stats")
     return TrainState(

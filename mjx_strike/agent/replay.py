@@ -1,6 +1,6 @@
 """A device-resident ring buffer of transitions, usable inside jax.jit and lax.scan.
 
-Items are any pytree of arrays (for DQN, the batch dict of `mjx_strike.dqn`).
+Items are any pytree of arrays (for DQN, the batch dict of `mjx_strike.agent.dqn`).
 The buffer stores them with a leading capacity axis; once full, each insert
 overwrites the oldest items.
 """

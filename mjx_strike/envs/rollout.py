@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import jax
 from flax import struct
 
-from mjx_strike.env import State, StrikeEnv
+from mjx_strike.envs.strike_env import State, StrikeEnv
 
 
 @struct.dataclass

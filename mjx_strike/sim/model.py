@@ -19,6 +19,7 @@ metre apart between slots so that two parked geoms never meet when their obstacl
 from __future__ import annotations
 
 import dataclasses
+from importlib import resources
 from pathlib import Path
 
 import jax
@@ -27,7 +28,7 @@ import mujoco
 import numpy as np
 from flax import struct
 
-MODEL_PATH = Path(__file__).resolve().parent.parent / "models" / "ur5_table.xml"
+MODEL_PATH = resources.files("mjx_strike.sim") / "ur5_table.xml"
 
 NUM_OBSTACLE_SLOTS = 2
 OBSTACLE_BODIES = tuple(f"obstacle{i}" for i in range(NUM_OBSTACLE_SLOTS))
@@ -72,7 +73,7 @@ def _drop_obstacles(spec: mujoco.MjSpec) -> None:
 
 
 def full_model(
-    with_obstacles: bool = True, params: "ObjectParams | None" = None, path=MODEL_PATH
+    with_obstacles: bool = True, params: ObjectParams | None = None, path=MODEL_PATH
 ) -> mujoco.MjModel:
     """The UR5 arm, gripper, table and objects, for plain MuJoCo."""
     spec = load_spec(path)
@@ -84,7 +85,7 @@ def full_model(
 
 
 def tip_model(
-    with_obstacles: bool = True, params: "ObjectParams | None" = None, path=MODEL_PATH
+    with_obstacles: bool = True, params: ObjectParams | None = None, path=MODEL_PATH
 ) -> mujoco.MjModel:
     """The reduced model for MJX: the striking sphere on slide joints instead of the arm."""
     spec = load_spec(path)
@@ -150,7 +151,7 @@ class ModelIndex:
         return len(self.obstacle_bodies)
 
     @staticmethod
-    def of(model: mujoco.MjModel) -> "ModelIndex":
+    def of(model: mujoco.MjModel) -> ModelIndex:
         def joint(name):
             return model.joint(name)
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from mjx_strike.files import atomic_path
 
-KIND = "mjx_strike.episode_log"
+KIND = "mjx_strike.evaluation.episode_log"
 
 
 class EpisodeLogError(Exception):

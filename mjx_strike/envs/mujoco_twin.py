@@ -1,7 +1,7 @@
 """The plain-MuJoCo twin of the strike environment: the whole UR5 arm, one scene, one strike a step.
 
 The MJX environment (``env.py``) drives a lone striking sphere along the arm's tip path; this twin
-compiles ``model.full_model`` for one :class:`~mjx_strike.scene.Scene` with its exact sizes and
+compiles ``model.full_model`` for one :class:`~mjx_strike.scene.schema.Scene` with its exact sizes and
 drives the six arm joints on their position servos. Both decode a strike with the same code
 (``strike.strike_plan``, ``kinematics``), and they share the observation, reward, success and
 out-of-bounds rules, so a policy trained in MJX runs here unchanged and the parity test measures
@@ -22,16 +22,18 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Callable
+from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from mjx_strike import heightmap, kinematics, model as model_lib, strike as strike_lib
-from mjx_strike.env import EnvConfig, free_joint_qpos, strike_outcome, yaw_of_quaternion
-from mjx_strike.scene import TABLE_HALF_EXTENT, Scene, SceneError
+from mjx_strike.core import heightmap, kinematics
+from mjx_strike.core import strike as strike_lib
+from mjx_strike.envs.strike_env import EnvConfig, free_joint_qpos, strike_outcome, yaw_of_quaternion
+from mjx_strike.scene.schema import TABLE_HALF_EXTENT, Scene, SceneError
+from mjx_strike.sim import model as model_lib
 
 
 @dataclasses.dataclass(frozen=True)

@@ -18,9 +18,9 @@ import math
 
 import numpy as np
 
-from mjx_strike import scene as scene_lib
-from mjx_strike.mujoco_env import ObjectDefaults
-from mjx_strike.scene import Scene, SceneError
+from mjx_strike.envs.mujoco_twin import ObjectDefaults
+from mjx_strike.scene import schema as scene_lib
+from mjx_strike.scene.schema import Scene, SceneError
 
 # Perturbations drawn again when one makes the scene invalid (objects touching, say).
 _MAX_DRAWS = 100

@@ -30,11 +30,11 @@ import jax
 import numpy as np
 from flax import serialization
 
-from mjx_strike import networks
+from mjx_strike.agent import networks
 from mjx_strike.files import atomic_path
 
 FORMAT_VERSION = 1
-CHECKPOINT_KIND = "mjx_strike.checkpoint"
+CHECKPOINT_KIND = "mjx_strike.agent.checkpoint"
 POLICY_KIND = "mjx_strike.policy"
 # How many mismatches an error message lists before it summarises the rest.
 MAX_LISTED_DIFFERENCES = 5

@@ -1,7 +1,7 @@
 """Policies for evaluation: callables from one environment's observation to one strike (0..15).
 
 * :func:`load_policy` reads a trained policy file (``checkpoint.save_policy``) and acts greedily
-  on its Q-network (``mjx_strike.networks``).
+  on its Q-network (``mjx_strike.agent.networks``).
 * :func:`scripted_lowlevel_policy` strikes straight at the goal; it is a baseline for tests and
   for running the A* framework without a trained striker, never a stand-in for one.
 
@@ -19,8 +19,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_strike import checkpoint, networks
-from mjx_strike.strike import NUM_ACTIONS
+from mjx_strike.agent import checkpoint, networks
+from mjx_strike.core.strike import NUM_ACTIONS
 
 
 def scripted_lowlevel_policy(obs) -> int:

@@ -1,0 +1,59 @@
+"""What an evaluation runs: the two frameworks, their policies' agents, and the episode settings."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any
+
+from mjx_strike.envs.mujoco_twin import ObjectDefaults
+from mjx_strike.envs.strike_env import EnvConfig
+from mjx_strike.scene.replicas import Perturbation
+
+FRAMEWORKS = ("astar_lowlevel", "global_rl")
+FRAMEWORK_LABELS = {"astar_lowlevel": "A* + low-level RL", "global_rl": "Global RL"}
+# What each framework's policy is: the agent whose checkpoint it loads.
+FRAMEWORK_AGENTS = {"astar_lowlevel": "lowlevel", "global_rl": "global"}
+Policy = Callable[[Any], int]
+FrameHook = Callable[[Any, Any], None]
+
+
+@dataclasses.dataclass(frozen=True)
+class EvaluationConfig:
+    """How episodes are run. Lengths in metres.
+
+    ``strikes_per_waypoint`` is the authors' limit; ``global_max_strikes`` gives the global agent
+    about 2.5 times the strikes of a straight push along the table's diagonal. The planner's nodes
+    stay ``planner_margin`` inside the table edge so that waypoints keep the target's centre off
+    the rim.
+
+    The planner's cost departs from the paper's in two settings, both measured with the shipped
+    low-level striker (README, results): ``planner_clearance`` is added to every collision
+    radius, room for the striker's tracking error (on the shipped scenes the executed paths came
+    up to 2 cm closer to the obstacles than the planned ones, and a waypoint counts as reached
+    within 5 cm of it);
+    ``planner_collision_weight`` weighs the collision cost against path length, and at 10 the
+    planner leaves the collision radii wherever a detour exists instead of trading a centimetre
+    of penetration for a centimetre of path. The paper's planner is ``planner_clearance=0``,
+    ``planner_collision_weight=1`` (``evaluate.py --planner-clearance 0 --collision-weight 1``).
+    ``executable_fallback``: a policy that ranks its strikes plays its best executable one
+    (see ``_Episode.choose``). ``disturbance_threshold``: an episode in which an obstacle moved
+    further than this is disturbed, and its success not collision-free. ``perturbation``: how
+    far replicas of a scene depart from it (``mjx_strike.scene.replicas``).
+    """
+
+    goal_threshold: float = 0.05
+    strikes_per_waypoint: int = 20
+    global_max_strikes: int = 40
+    planner_step: float = 0.05
+    planner_margin: float = 0.04
+    planner_collision_weight: float = 10.0
+    planner_clearance: float = 0.015
+    path_samples_per_strike: int = 8
+    executable_fallback: bool = True
+    disturbance_threshold: float = 0.01
+    defaults: ObjectDefaults = ObjectDefaults()
+    perturbation: Perturbation = Perturbation()
+
+    def env_config(self, task: str) -> EnvConfig:
+        return EnvConfig(task=task, goal_threshold=self.goal_threshold)

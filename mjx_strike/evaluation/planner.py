@@ -1,0 +1,49 @@
+"""A* over a scene: the paper's collision radii from the footprints, the planned path, and whether
+the straight path is blocked."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mjx_strike.evaluation import astar
+from mjx_strike.evaluation.config import EvaluationConfig
+from mjx_strike.scene import schema as scene_lib
+from mjx_strike.scene.schema import TABLE_HALF_EXTENT, TARGET_SHAPE, Scene
+
+
+def collision_model(scene: Scene, clearance: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Obstacle centroids [M, 2] and collision radii [M] (the paper's R_c, ``astar.collision_radius``) of a scene, each
+    radius widened by ``clearance``."""
+    target_reach = scene_lib.max_boundary_distance(TARGET_SHAPE, scene.target_size)
+    centers = np.array([obstacle.pose[:2] for obstacle in scene.obstacles]).reshape(-1, 2)
+    reaches = [scene_lib.max_boundary_distance(o.shape, o.size) for o in scene.obstacles]
+    return centers, astar.collision_radius(np.asarray(reaches, float), target_reach) + clearance
+
+
+def _segment_distances(start, end, points) -> np.ndarray:
+    start, end, points = np.asarray(start), np.asarray(end), np.asarray(points).reshape(-1, 2)
+    direction = end - start
+    fraction = np.clip((points - start) @ direction / max(direction @ direction, 1e-12), 0.0, 1.0)
+    return np.linalg.norm(points - (start + fraction[:, None] * direction), axis=1)
+
+
+def straight_path_blocked(scene: Scene) -> bool:
+    """True when the straight line from the target to the goal enters an obstacle's collision
+    radius, i.e. where the planner has to weigh a detour."""
+    centers, radii = collision_model(scene)
+    distances = _segment_distances(scene.target_pose[:2], scene.goal[:2], centers)
+    return bool(np.any(distances < radii))
+
+
+def plan_path(scene: Scene, config: EvaluationConfig = EvaluationConfig()) -> astar.Plan:
+    centers, radii = collision_model(scene, config.planner_clearance)
+    return astar.plan(
+        scene.target_pose[:2],
+        scene.goal[:2],
+        centers,
+        radii,
+        step=config.planner_step,
+        half_extent=TABLE_HALF_EXTENT,
+        margin=config.planner_margin,
+        collision_weight=config.planner_collision_weight,
+    )
