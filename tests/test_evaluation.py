@@ -19,8 +19,9 @@ from PIL import Image
 from mjx_strike import evaluate as evaluate_cli
 from mjx_strike import evaluation
 from mjx_strike.agent import checkpoint, networks
-from mjx_strike.evaluation import episodes, metrics, policies, video
+from mjx_strike.evaluation import episodes, metrics, outputs, policies, video
 from mjx_strike.scene.schema import load_scenes
+from mjx_strike.sim import gl_backend
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -269,10 +270,11 @@ def test_video_is_rendered_where_opengl_works(tmp_path):
 
 def test_video_without_opengl_says_so_and_still_evaluates(tmp_path, capsys, monkeypatch):
     # This process imported MuJoCo long ago, so no backend could be switched on here anyway.
-    monkeypatch.setattr(evaluate_cli, "choose_gl_backend", lambda: (None, list(evaluate_cli.GL_BACKENDS)))
+    monkeypatch.setattr(evaluate_cli, "choose_gl_backend", lambda: (None, list(gl_backend.GL_BACKENDS)))
     results_path = tmp_path / "results.json"
     code = evaluate_cli.main(
-        ["--scenes", "1", "--replicas", "1", "--policy", "scripted", "--json", str(results_path), "--no-progress", "--video"]
+        ["--scenes", "1", "--replicas", "1", "--policy", "scripted", "--json", str(results_path), "--no-progress",
+         "--video"]
     )
     printed = capsys.readouterr().out
     assert code == 0 and results_path.is_file()
@@ -537,17 +539,16 @@ def test_an_empty_scene_file_is_refused(tmp_path, capsys):
 
 def test_scene_names_make_safe_file_names_inside_the_output_directory(tmp_path):
     names = ["../escaped", "x" * 300, "a/b", ".hidden", "s01"]
-    stems = [evaluate_cli.safe_file_stem(name) for name in names]
+    stems = [outputs.safe_file_stem(name) for name in names]
     assert stems[-1] == "s01"
     assert len(set(stems)) == len(stems)
     for stem in stems:
         assert re.fullmatch(r"[A-Za-z0-9._-]{1,100}", stem) and not stem.startswith(".")
-    args = evaluate_cli.parse_args(["--json", str(tmp_path / "out" / "r.json"), "--save-scenes", str(tmp_path / "s.json")])
-    recorders = {(name, "astar_lowlevel"): None for name in names}
-    paths = evaluate_cli.output_paths(args, recorders)
-    assert all(path.parent == tmp_path / "out" for path in paths[:-1])
-    for path in paths:
-        evaluate_cli.check_outputs([path])  # each can be created: no name is too long
+    files = outputs.ResultFiles.beside(
+        tmp_path / "out" / "r.json", [(name, "astar_lowlevel") for name in names], tmp_path / "s.json"
+    )
+    assert all(path.parent == tmp_path / "out" for path in files.all()[:-1])
+    outputs.check_outputs(files.all())  # each can be created: no name is too long
 
 
 def test_the_episode_log_drops_a_torn_line_and_refuses_another_run(tmp_path):

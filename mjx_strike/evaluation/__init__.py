@@ -1,36 +1,38 @@
 """Evaluation of the two frameworks in plain MuJoCo with the whole arm: scene sets, the planner,
 episodes, the run over replicas, metrics, Table I, figures and videos.
 
-The names below are the evaluation's public interface; each lives in the module named beside it.
+The names below are the evaluation's public interface, each loaded from the module named beside
+it on first use (so that ``mjx_strike.evaluation.frameworks`` can be read without MuJoCo).
 """
 
-from mjx_strike.evaluation.config import FRAMEWORK_AGENTS, FRAMEWORK_LABELS, FRAMEWORKS, EvaluationConfig
-from mjx_strike.evaluation.episodes import run_astar_lowlevel, run_global
-from mjx_strike.evaluation.figures import draw_grid
-from mjx_strike.evaluation.planner import collision_model, plan_path, straight_path_blocked
-from mjx_strike.evaluation.report import format_table, machine_description, write_json
-from mjx_strike.evaluation.runner import EvaluationInterrupted, evaluate
-from mjx_strike.evaluation.scene_sets import SCENES_PATH, check_scenes, make_scenes
-from mjx_strike.evaluation.video import VideoRecorder
+import importlib
 
-__all__ = [
-    "FRAMEWORKS",
-    "FRAMEWORK_AGENTS",
-    "FRAMEWORK_LABELS",
-    "SCENES_PATH",
-    "EvaluationConfig",
-    "EvaluationInterrupted",
-    "VideoRecorder",
-    "check_scenes",
-    "collision_model",
-    "draw_grid",
-    "evaluate",
-    "format_table",
-    "machine_description",
-    "make_scenes",
-    "plan_path",
-    "run_astar_lowlevel",
-    "run_global",
-    "straight_path_blocked",
-    "write_json",
-]
+_EXPORTS = {
+    "FRAMEWORKS": "frameworks",
+    "FRAMEWORK_AGENTS": "frameworks",
+    "FRAMEWORK_LABELS": "frameworks",
+    "EvaluationConfig": "config",
+    "run_astar_lowlevel": "episodes",
+    "run_global": "episodes",
+    "draw_grid": "figures",
+    "collision_model": "planner",
+    "plan_path": "planner",
+    "straight_path_blocked": "planner",
+    "format_table": "report",
+    "machine_description": "report",
+    "write_json": "report",
+    "EvaluationInterrupted": "runner",
+    "evaluate": "runner",
+    "SCENES_PATH": "scene_sets",
+    "check_scenes": "scene_sets",
+    "make_scenes": "scene_sets",
+    "VideoRecorder": "video",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name):
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(f"mjx_strike.evaluation.{_EXPORTS[name]}"), name)
+    raise AttributeError(f"module 'mjx_strike.evaluation' has no attribute {name!r}")

@@ -1,4 +1,5 @@
-"""What an evaluation runs: the two frameworks, their policies' agents, and the episode settings."""
+"""How an evaluation's episodes are run (``EvaluationConfig``), and what a policy and a frame hook
+are."""
 
 from __future__ import annotations
 
@@ -10,10 +11,6 @@ from mjx_strike.envs.mujoco_twin import ObjectDefaults
 from mjx_strike.envs.strike_env import EnvConfig
 from mjx_strike.scene.replicas import Perturbation
 
-FRAMEWORKS = ("astar_lowlevel", "global_rl")
-FRAMEWORK_LABELS = {"astar_lowlevel": "A* + low-level RL", "global_rl": "Global RL"}
-# What each framework's policy is: the agent whose checkpoint it loads.
-FRAMEWORK_AGENTS = {"astar_lowlevel": "lowlevel", "global_rl": "global"}
 Policy = Callable[[Any], int]
 FrameHook = Callable[[Any, Any], None]
 

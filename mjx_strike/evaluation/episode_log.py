@@ -27,6 +27,21 @@ def log_path(results_path) -> Path:
     return results_path.with_name(f"{results_path.stem}.episodes.jsonl")
 
 
+def run_identity(scenes, config, replicas: int, policies: dict) -> dict:
+    """What a log must match to be resumed: the scenes (as files hold them), the evaluation
+    settings, the replica count and each framework's policy identity."""
+    import dataclasses
+
+    from mjx_strike.scene.schema import scenes_to_json
+
+    return json.loads(json.dumps({
+        "scenes": scenes_to_json(scenes)["scenes"],
+        "settings": dataclasses.asdict(config),
+        "replicas": replicas,
+        "policies": policies,
+    }))
+
+
 def _line(value) -> str:
     return json.dumps(value, separators=(",", ":"), allow_nan=False) + "\n"
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mjx_strike.evaluation.config import FRAMEWORK_LABELS, FRAMEWORKS
+from mjx_strike.evaluation.frameworks import FRAMEWORK_LABELS, FRAMEWORKS
 from mjx_strike.files import atomic_path
 from mjx_strike.scene import schema as scene_lib
 from mjx_strike.scene.schema import TABLE_HALF_EXTENT, Scene

@@ -12,6 +12,7 @@ Observations are those of the environments: the low-level striker reads the 6-d 
 
 from __future__ import annotations
 
+import hashlib
 import math
 from pathlib import Path
 
@@ -21,6 +22,7 @@ import numpy as np
 
 from mjx_strike.agent import checkpoint, networks
 from mjx_strike.core.strike import NUM_ACTIONS
+from mjx_strike.evaluation.frameworks import FRAMEWORK_AGENTS, FRAMEWORKS
 
 
 def scripted_lowlevel_policy(obs) -> int:
@@ -83,3 +85,33 @@ def load_policy(checkpoint_path, agent: str) -> QPolicy:
     """
     variables = checkpoint.load_policy_variables(Path(checkpoint_path), agent)
     return QPolicy(agent, variables, source=str(checkpoint_path))
+
+
+def framework_policies(frameworks, checkpoints: dict, scripted: bool = False) -> tuple[dict, list[str]]:
+    """({framework: policy}, notes) for the ``frameworks`` asked for, in the order of
+    ``FRAMEWORKS``: each loaded from its file in ``checkpoints`` ({framework: path}), or with
+    ``scripted`` the scripted striker for A* and nothing for global RL (it has no stand-in).
+
+    Raises ``checkpoint.CheckpointError`` naming a file that is missing or does not fit, and
+    ValueError when nothing is left to run.
+    """
+    chosen, notes = {}, []
+    for framework in (f for f in FRAMEWORKS if f in frameworks):
+        if not scripted:
+            chosen[framework] = load_policy(checkpoints[framework], FRAMEWORK_AGENTS[framework])
+        elif framework == "astar_lowlevel":
+            chosen[framework] = scripted_lowlevel_policy
+            notes.append("A* + low-level RL runs with the scripted striker (--policy scripted), not a trained one")
+        else:
+            notes.append("global RL skipped: it has no scripted stand-in (--policy scripted)")
+    if not chosen:
+        raise ValueError("nothing to run: " + "; ".join(notes))
+    return chosen, notes
+
+
+def policy_identity(framework: str, checkpoints: dict, scripted: bool) -> str:
+    """What a framework's policy is, for telling runs apart: "scripted", or the SHA-256 of its
+    checkpoint file."""
+    if scripted:
+        return "scripted"
+    return hashlib.sha256(Path(checkpoints[framework]).read_bytes()).hexdigest()

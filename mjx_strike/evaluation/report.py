@@ -8,7 +8,7 @@ import os
 from pathlib import Path
 
 from mjx_strike.evaluation import metrics
-from mjx_strike.evaluation.config import FRAMEWORK_LABELS, FRAMEWORKS
+from mjx_strike.evaluation.frameworks import FRAMEWORK_LABELS, FRAMEWORKS
 from mjx_strike.files import atomic_path
 
 

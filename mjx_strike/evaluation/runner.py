@@ -14,8 +14,9 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from tqdm import tqdm
 
 from mjx_strike.evaluation import metrics
-from mjx_strike.evaluation.config import FRAMEWORKS, EvaluationConfig, FrameHook, Policy
+from mjx_strike.evaluation.config import EvaluationConfig, FrameHook, Policy
 from mjx_strike.evaluation.episodes import RUNNERS
+from mjx_strike.evaluation.frameworks import FRAMEWORKS
 from mjx_strike.evaluation.scene_sets import check_scenes
 from mjx_strike.scene import replicas as replica_lib
 from mjx_strike.scene import schema as scene_lib

@@ -6,6 +6,7 @@ The shipped ``paper12.json`` is ``make_scenes(12, seed=12, prefix="s")`` rounded
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from importlib import resources
@@ -109,3 +110,31 @@ def check_scenes(scenes: Sequence[Scene]) -> None:
     for scene in scenes:
         scene_lib.validate_scene(scene)
         scene_to_params(scene)
+
+
+def shipped_scenes(count: int = 12) -> list[Scene]:
+    """The first ``count`` shipped scenes (``SCENES_PATH``)."""
+    shipped = scene_lib.load_scenes(SCENES_PATH)
+    if not 1 <= count <= len(shipped):
+        raise ValueError(
+            f"--scenes must be between 1 and {len(shipped)} (the scenes in {SCENES_PATH.name}), got {count}"
+        )
+    return shipped[:count]
+
+
+def with_physics(scenes: Sequence[Scene], friction=None, target_mass=None, obstacle_mass=None) -> list[Scene]:
+    """The scenes with each physical parameter given (not None) set on every scene, replacing what
+    the scene says; ValueError for a value that is not a finite number > 0."""
+    values = {"friction": friction, "target_mass": target_mass, "obstacle_mass": obstacle_mass}
+    for name, value in values.items():
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise ValueError(f"--{name.replace('_', '-')} must be a finite number > 0, got {value}")
+    fields = {name: value for name, value in values.items() if value is not None and name != "obstacle_mass"}
+
+    def changed(scene):
+        obstacles = scene.obstacles
+        if obstacle_mass is not None:
+            obstacles = tuple(dataclasses.replace(o, mass=obstacle_mass) for o in scene.obstacles)
+        return dataclasses.replace(scene, obstacles=obstacles, **fields)
+
+    return [changed(scene) for scene in scenes]

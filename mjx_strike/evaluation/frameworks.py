@@ -1,0 +1,10 @@
+"""The two frameworks an evaluation compares, by name, label and the agent each one's policy is.
+
+This module imports nothing heavy, so that a command line can read it before choosing MuJoCo's
+OpenGL backend.
+"""
+
+FRAMEWORKS = ("astar_lowlevel", "global_rl")
+FRAMEWORK_LABELS = {"astar_lowlevel": "A* + low-level RL", "global_rl": "Global RL"}
+# What each framework's policy is: the agent whose checkpoint it loads.
+FRAMEWORK_AGENTS = {"astar_lowlevel": "lowlevel", "global_rl": "global"}

@@ -1,0 +1,90 @@
+"""The files an evaluation writes at its end: where they go, a check that they can be written
+before any episode runs, and writing them as one run's set.
+
+A results file ``D/NAME.json`` comes with its figure ``D/NAME.png``, one video per (scene,
+framework) asked for, ``D/NAME_SCENE_FRAMEWORK.mp4`` (``.gif`` without ffmpeg), and optionally
+the scenes evaluated, wherever asked. Scene names become safe file names, so nothing is written
+outside ``D``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import re
+from pathlib import Path
+
+from mjx_strike.files import check_writable, directory_lock, remove_directories
+
+
+def safe_file_stem(name: str) -> str:
+    """A scene name as part of a file name: letters, digits, '.', '_' and '-' only, no leading dot,
+    at most 80 characters; a name that had to change gets a short hash of itself, so two names
+    never share a file."""
+    stem = re.sub(r"[^A-Za-z0-9._-]", "_", name).lstrip(".")[:80]
+    if stem != name:
+        stem = f"{stem}-{hashlib.sha256(name.encode()).hexdigest()[:8]}"
+    return stem
+
+
+@dataclasses.dataclass(frozen=True)
+class ResultFiles:
+    results: Path
+    videos: dict[tuple[str, str], Path]
+    scenes: Path | None = None
+
+    @classmethod
+    def beside(cls, results: Path, video_keys=(), scenes: Path | None = None) -> ResultFiles:
+        """The files of a run whose results go to ``results``, with videos of the (scene name,
+        framework) pairs in ``video_keys``."""
+        results = Path(results)
+        videos = {
+            (name, framework): results.parent / f"{results.stem}_{safe_file_stem(name)}_{framework}.mp4"
+            for name, framework in video_keys
+        }
+        return cls(results, videos, None if scenes is None else Path(scenes))
+
+    @property
+    def figure(self) -> Path:
+        return self.results.with_suffix(".png")
+
+    def all(self) -> list[Path]:
+        return [self.results, self.figure, *self.videos.values(), *([self.scenes] if self.scenes else [])]
+
+
+class OutputError(ValueError):
+    """An output that cannot be written; the message names it."""
+
+
+def check_outputs(paths) -> None:
+    """OutputError naming the first of ``paths`` that cannot be written; then no directory made
+    for the others is left either."""
+    made: list[Path] = []
+    for path in paths:
+        try:
+            made = check_writable(path) + made
+        except OSError as error:
+            remove_directories(made)
+            raise OutputError(f"{path}: cannot be written: {error.strerror or error}") from error
+
+
+def write_results(files: ResultFiles, results: dict, scenes, recorders=None, partial=False) -> list[Path]:
+    """Write the results and, unless ``partial``, the figure, the videos of ``recorders`` ({key:
+    VideoRecorder}) and the scenes, under a lock on the results' directory, so that two runs
+    writing the same results file leave one run's files. Returns the paths written."""
+    from mjx_strike.evaluation.figures import draw_grid
+    from mjx_strike.evaluation.report import write_json
+    from mjx_strike.scene.schema import save_scenes
+
+    with directory_lock(files.results.parent):
+        write_json(files.results, results)
+        if partial:
+            return [files.results]
+        draw_grid(files.figure, scenes, results)
+        written = [files.results, files.figure]
+        for key, recorder in (recorders or {}).items():
+            written.append(recorder.save(files.videos[key]))
+    if files.scenes is not None:
+        save_scenes(files.scenes, scenes)
+        written.append(files.scenes)
+    return written
