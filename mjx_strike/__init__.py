@@ -4,7 +4,7 @@ The names below are loaded on first use, so that importing a command-line module
 choose MuJoCo's OpenGL backend before MuJoCo is imported) does not import MuJoCo.
 """
 
-import importlib
+from mjx_strike.lazy import lazy_attributes
 
 _EXPORTS = {
     "EnvConfig": "mjx_strike.envs.strike_env",
@@ -19,7 +19,4 @@ _EXPORTS = {
 __all__ = sorted(_EXPORTS)
 
 
-def __getattr__(name):
-    if name in _EXPORTS:
-        return getattr(importlib.import_module(_EXPORTS[name]), name)
-    raise AttributeError(f"module 'mjx_strike' has no attribute {name!r}")
+__getattr__ = lazy_attributes(__name__, _EXPORTS)

@@ -5,34 +5,31 @@ The names below are the evaluation's public interface, each loaded from the modu
 it on first use (so that ``mjx_strike.evaluation.frameworks`` can be read without MuJoCo).
 """
 
-import importlib
+from mjx_strike.lazy import lazy_attributes
 
 _EXPORTS = {
-    "FRAMEWORKS": "frameworks",
-    "FRAMEWORK_AGENTS": "frameworks",
-    "FRAMEWORK_LABELS": "frameworks",
-    "EvaluationConfig": "config",
-    "run_astar_lowlevel": "episodes",
-    "run_global": "episodes",
-    "draw_grid": "figures",
-    "collision_model": "planner",
-    "plan_path": "planner",
-    "straight_path_blocked": "planner",
-    "format_table": "report",
-    "machine_description": "report",
-    "write_json": "report",
-    "EvaluationInterrupted": "runner",
-    "evaluate": "runner",
-    "SCENES_PATH": "scene_sets",
-    "check_scenes": "scene_sets",
-    "make_scenes": "scene_sets",
-    "VideoRecorder": "video",
+    "FRAMEWORKS": "mjx_strike.evaluation.frameworks",
+    "FRAMEWORK_AGENTS": "mjx_strike.evaluation.frameworks",
+    "FRAMEWORK_LABELS": "mjx_strike.evaluation.frameworks",
+    "EvaluationConfig": "mjx_strike.evaluation.config",
+    "run_astar_lowlevel": "mjx_strike.evaluation.episodes",
+    "run_global": "mjx_strike.evaluation.episodes",
+    "draw_grid": "mjx_strike.evaluation.figures",
+    "collision_model": "mjx_strike.evaluation.planner",
+    "plan_path": "mjx_strike.evaluation.planner",
+    "straight_path_blocked": "mjx_strike.evaluation.planner",
+    "format_table": "mjx_strike.evaluation.report",
+    "machine_description": "mjx_strike.evaluation.report",
+    "write_json": "mjx_strike.evaluation.report",
+    "EvaluationInterrupted": "mjx_strike.evaluation.runner",
+    "evaluate": "mjx_strike.evaluation.runner",
+    "SCENES_PATH": "mjx_strike.evaluation.scene_sets",
+    "check_scenes": "mjx_strike.evaluation.scene_sets",
+    "make_scenes": "mjx_strike.evaluation.scene_sets",
+    "VideoRecorder": "mjx_strike.evaluation.video",
 }
 
 __all__ = sorted(_EXPORTS)
 
 
-def __getattr__(name):
-    if name in _EXPORTS:
-        return getattr(importlib.import_module(f"mjx_strike.evaluation.{_EXPORTS[name]}"), name)
-    raise AttributeError(f"module 'mjx_strike.evaluation' has no attribute {name!r}")
+__getattr__ = lazy_attributes(__name__, _EXPORTS)
