@@ -1,21 +1,25 @@
-"""Checkpoint and policy files (msgpack).
+"""Resume checkpoints (orbax) and policy files (msgpack).
 
-Two kinds of file, both carrying a format version and the agent:
+A resume checkpoint (:func:`save_checkpoint`, :func:`read_checkpoint`, :func:`restore_checkpoint`)
+holds the whole training state (network and target parameters, BatchNorm statistics, optimiser
+state, replay buffer, environments, counters) with the training config, so that a run continues
+where it stopped. It is an orbax checkpoint directory of one step (the chunks done): every process
+writes its own shards of sharded arrays, nothing is gathered on one host, and a restored array
+lies on the mesh the template asks for. Orbax writes a step into a temporary directory and renames
+it when it is complete; only complete steps are ever read, so a run killed mid-write leaves the
+previous step in force. Leaves are stored flat by position, and the metadata item names each by its
+pytree path (``jax.tree_util.keystr``) with its shape, dtype and a 64-bit fingerprint of its bits
+computed on the devices. Orbax keeps no checksum of the array data, so the fingerprints, verified
+on restore, are the integrity check; they detect damage, not deliberate tampering. Arrays of zero
+size (MJX's empty fields) cannot be stored by orbax and are taken from the template.
 
-- a resume checkpoint (:func:`save_checkpoint`, :func:`load_checkpoint`): the whole training
-  state (network and target parameters, BatchNorm statistics, optimiser state, replay buffer,
-  environments, counters) with the training config, so that a run continues where it stopped;
-- a policy file (:func:`save_policy`, :func:`load_policy_variables`): only the online network's
-  variables, small enough to ship with the code and load for evaluation.
+A policy file (:func:`save_policy`, :func:`load_policy_variables`) holds only the online network's
+variables, small enough to ship with the code and load for evaluation: msgpack, with a SHA-256
+checksum of its content verified on load (files written before the checksum existed have none and
+load unverified), written to a temporary file and moved into place.
 
-Arrays are stored flat, keyed by their path in the pytree (``jax.tree_util.keystr``), so that a
-mismatch can be reported by name. Files are written to a temporary file beside the target and
-moved into place with ``os.replace``: a reader never sees half a file.
-
-Both kinds carry a SHA-256 checksum of their content, verified on load, and neither is written or
-read with a NaN or an infinity in its floating-point arrays: a damaged or diverged network is
-refused by name instead of being trained on or evaluated. Files written before the checksum
-existed have none and load unverified.
+Neither kind is written or read with a NaN or an infinity in its floating-point arrays: a damaged
+or diverged network is refused by name instead of being trained on or evaluated.
 """
 
 from __future__ import annotations
@@ -27,7 +31,9 @@ from pathlib import Path
 from typing import Any
 
 import jax
+import jax.numpy as jnp
 import numpy as np
+import orbax.checkpoint as ocp
 from flax import serialization
 
 from mjx_strike.agent import networks
@@ -36,11 +42,14 @@ from mjx_strike.files import atomic_path
 FORMAT_VERSION = 1
 CHECKPOINT_KIND = "mjx_strike.agent.checkpoint"
 POLICY_KIND = "mjx_strike.policy"
+# The single-file resume checkpoint of earlier versions, refused by name beside a checkpoint directory.
+LEGACY_CHECKPOINT_SUFFIX = ".msgpack"
 # How many mismatches an error message lists before it summarises the rest.
 MAX_LISTED_DIFFERENCES = 5
-# What each kind of file must hold besides its kind and format version, and where its arrays are.
-REQUIRED_FIELDS = {CHECKPOINT_KIND: ("agent", "config", "arrays"), POLICY_KIND: ("agent", "variables")}
-ARRAYS_FIELD = {CHECKPOINT_KIND: "arrays", POLICY_KIND: "variables"}
+# What a policy file must hold besides its kind and format version.
+POLICY_FIELDS = ("agent", "variables")
+# The orbax items of a checkpoint step.
+STATE_ITEM, META_ITEM = "state", "meta"
 
 
 class CheckpointError(Exception):
@@ -49,11 +58,18 @@ class CheckpointError(Exception):
 
 @dataclasses.dataclass(frozen=True)
 class Checkpoint:
-    path: Path
+    """What :func:`read_checkpoint` finds in a checkpoint directory, before any array is read."""
+
+    path: Path  # the checkpoint directory
+    step: int
     agent: str
     config: dict
     metadata: dict
-    arrays: dict[str, np.ndarray]  # flattened training state, by pytree path
+    leaves: list  # [pytree path, shape, dtype, fingerprint] of every leaf, in pytree order
+
+    @property
+    def shapes(self) -> dict[str, jax.ShapeDtypeStruct]:
+        return {name: jax.ShapeDtypeStruct(tuple(shape), np.dtype(dtype)) for name, shape, dtype, _ in self.leaves}
 
 
 def flatten_arrays(tree) -> dict[str, np.ndarray]:
@@ -113,100 +129,183 @@ def describe_nonfinite(names: list[str]) -> str:
     return f"non-finite values (NaN or infinity) in {listed}" + (f" and {hidden} more arrays" if hidden > 0 else "")
 
 
-def named_arrays(content: dict) -> dict[str, np.ndarray]:
-    """The arrays of a file's content by pytree path: a checkpoint stores them flat so, a policy
-    file nests its variables."""
-    if content["kind"] == CHECKPOINT_KIND:
-        return content["arrays"]
-    return flatten_arrays(content["variables"])
+def _words(x) -> jax.Array:
+    """The bits of ``x`` as a flat uint32 vector."""
+    if x.dtype == jnp.bool_:
+        return x.astype(jnp.uint32).reshape(-1)
+    unsigned = {1: jnp.uint8, 2: jnp.uint16, 4: jnp.uint32}.get(x.dtype.itemsize, jnp.uint32)
+    return jax.lax.bitcast_convert_type(x, unsigned).astype(jnp.uint32).reshape(-1)
 
 
-def content_checksum(content: dict) -> str:
-    """SHA-256 (hex) of a file's content but its checksum: the other fields as canonical JSON,
-    then the path, dtype, shape and bytes of every array. It depends on the values alone, not on
-    how msgpack laid them out."""
-    arrays_field = ARRAYS_FIELD[content["kind"]]
-    digest = hashlib.sha256()
-    fields = {name: value for name, value in content.items() if name not in (arrays_field, "checksum")}
-    digest.update(json.dumps(fields, sort_keys=True).encode())
-    for name, array in sorted(named_arrays(content).items()):
-        array = np.ascontiguousarray(array)
-        digest.update(f"{name}|{array.dtype.str}|{array.shape}|".encode())
-        digest.update(array.reshape(-1).view(np.uint8))
-    return digest.hexdigest()
+@jax.jit
+def _fingerprints(leaves) -> jax.Array:
+    """[len(leaves), 2] uint32: two position-weighted sums (mod 2^32) of each leaf's bits; a flipped
+    bit changes both."""
+    rows = []
+    for leaf in leaves:
+        words = _words(leaf)
+        index = jnp.arange(words.shape[0], dtype=jnp.uint32)
+        first = jnp.sum((words ^ (index * jnp.uint32(0x9E3779B1))) * jnp.uint32(0x85EBCA77), dtype=jnp.uint32)
+        second = jnp.sum((words + index) * (index * jnp.uint32(2) + jnp.uint32(0xC2B2AE3D)), dtype=jnp.uint32)
+        rows.append(jnp.stack([first, second]))
+    return jnp.stack(rows) if rows else jnp.zeros((0, 2), jnp.uint32)
 
 
-def _write(path: Path, content: dict) -> None:
-    """Write ``content`` with its checksum atomically; ValueError naming ``path`` when its arrays
-    are not all finite."""
-    nonfinite = nonfinite_arrays(named_arrays(content))
+@jax.jit
+def _finite(leaves) -> list:
+    return [jnp.all(jnp.isfinite(leaf)) for leaf in leaves]
+
+
+def _nonfinite_names(names, leaves) -> list[str]:
+    inexact = [(name, leaf) for name, leaf in zip(names, leaves) if jnp.issubdtype(leaf.dtype, jnp.inexact)]
+    finite = jax.device_get(_finite([leaf for _, leaf in inexact]))
+    return sorted(name for (name, _), ok in zip(inexact, finite) if not ok)
+
+
+def _manager(directory: Path) -> ocp.CheckpointManager:
+    options = ocp.CheckpointManagerOptions(max_to_keep=1, enable_async_checkpointing=False)
+    return ocp.CheckpointManager(directory.absolute(), options=options)
+
+
+def save_checkpoint(directory, step: int, agent: str, config: dict, state_tree, metadata: dict | None = None) -> None:
+    """Write ``state_tree`` (any pytree of arrays, sharded or not) as step ``step`` of the
+    checkpoint directory ``directory``, replacing the step there once it is complete; ValueError
+    when an array holds a NaN or an infinity. A step already there holds this state: it is kept."""
+    directory = Path(directory)
+    paths, leaves = zip(*jax.tree_util.tree_flatten_with_path(state_tree)[0])
+    names = [jax.tree_util.keystr(path) for path in paths]
+    leaves = [jnp.asarray(leaf) for leaf in leaves]
+    nonfinite = _nonfinite_names(names, leaves)
     if nonfinite:
-        raise ValueError(f"refusing to write {path}: {describe_nonfinite(nonfinite)}")
-    content = {**content, "checksum": content_checksum(content)}
-    with atomic_path(path) as temporary:
-        temporary.write_bytes(serialization.msgpack_serialize(content))
-
-
-def _read(path: Path, kind: str) -> dict:
-    path = Path(path)
-    if not path.is_file():
-        raise CheckpointError(f"{path}: no such file")
-    try:
-        content = serialization.msgpack_restore(path.read_bytes())
-    except Exception as error:
-        raise CheckpointError(f"{path}: not a readable msgpack file ({type(error).__name__}: {error})") from None
-    if not isinstance(content, dict) or content.get("kind") != kind:
-        found = content.get("kind") if isinstance(content, dict) else type(content).__name__
-        raise CheckpointError(f"{path}: not a {kind} file (found {found!r})")
-    if content.get("format_version") != FORMAT_VERSION:
-        raise CheckpointError(
-            f"{path}: format version {content.get('format_version')!r}, this code reads version {FORMAT_VERSION}"
-        )
-    missing = [name for name in REQUIRED_FIELDS[kind] if name not in content]
-    if missing:
-        raise CheckpointError(f"{path}: incomplete {kind} file, without {', '.join(missing)}")
-    if not isinstance(content[ARRAYS_FIELD[kind]], dict):
-        raise CheckpointError(f"{path}: its {ARRAYS_FIELD[kind]} are not a mapping of arrays")
-    if "checksum" in content:
-        try:
-            intact = content["checksum"] == content_checksum(content)
-        except (TypeError, ValueError):  # damage that left values JSON or numpy cannot take
-            intact = False
-        if not intact:
-            raise CheckpointError(f"{path}: checksum mismatch: the file is damaged or was altered")
-    nonfinite = nonfinite_arrays(named_arrays(content))
-    if nonfinite:
-        raise CheckpointError(f"{path}: {describe_nonfinite(nonfinite)}")
-    return content
-
-
-def save_checkpoint(path, agent: str, config: dict, state_tree, metadata: dict | None = None) -> None:
-    """Write a resume checkpoint of ``state_tree`` (any pytree of arrays) atomically; ValueError
-    when an array holds a NaN or an infinity."""
-    content = {
+        raise ValueError(f"refusing to write {directory}: {describe_nonfinite(nonfinite)}")
+    fingerprints = jax.device_get(_fingerprints(leaves)).tolist()
+    meta = {
         "kind": CHECKPOINT_KIND,
         "format_version": FORMAT_VERSION,
         "agent": agent,
         "config": config,
         "metadata": metadata or {},
-        "arrays": flatten_arrays(state_tree),
+        "leaves": [
+            [name, list(leaf.shape), np.dtype(leaf.dtype).str, fingerprint]
+            for name, leaf, fingerprint in zip(names, leaves, fingerprints)
+        ],
     }
-    _write(Path(path), content)
+    stored = {f"{i:05d}": leaf for i, leaf in enumerate(leaves) if leaf.size}
+    json.dumps(meta)  # a config JSON cannot hold fails here, before anything is written
+    with _manager(directory) as manager:
+        if manager.latest_step() == step:
+            return
+        items = {STATE_ITEM: ocp.args.StandardSave(stored), META_ITEM: ocp.args.JsonSave(meta)}
+        manager.save(step, args=ocp.args.Composite(**items))
+        manager.wait_until_finished()
 
 
-def load_checkpoint(path) -> Checkpoint:
-    """Read a resume checkpoint; CheckpointError naming the file when it is missing, corrupt,
-    incomplete, of another format version, or holds a NaN or an infinity. Fit it to a state with
-    :func:`unflatten_like`."""
-    path = Path(path)
-    content = _read(path, CHECKPOINT_KIND)
+def legacy_checkpoint(directory) -> Path:
+    """Where an earlier version kept the resume checkpoint that ``directory`` replaces."""
+    directory = Path(directory)
+    return directory.with_suffix(LEGACY_CHECKPOINT_SUFFIX)
+
+
+def read_checkpoint(directory) -> Checkpoint:
+    """The newest complete step of the checkpoint directory ``directory``, its arrays unread;
+    CheckpointError naming it when it is missing, holds no complete step, is of an older format or
+    another kind, or its metadata is damaged."""
+    directory = Path(directory)
+    if not directory.is_dir():
+        legacy = legacy_checkpoint(directory)
+        if legacy.is_file():
+            raise CheckpointError(
+                f"{legacy} is a resume checkpoint of the older msgpack format, which this version cannot "
+                "resume: resume it with the version that wrote it, or start a new run"
+            )
+        raise CheckpointError(f"{directory}: no such checkpoint directory")
+    try:
+        with _manager(directory) as manager:
+            step = manager.latest_step()
+            if step is None:
+                raise CheckpointError(f"{directory}: holds no complete checkpoint")
+            meta = manager.restore(step, args=ocp.args.Composite(**{META_ITEM: ocp.args.JsonRestore()}))[META_ITEM]
+    except CheckpointError:
+        raise
+    except Exception as error:
+        raise CheckpointError(f"{directory}: unreadable checkpoint ({type(error).__name__}: {error})") from None
+    if not isinstance(meta, dict) or meta.get("kind") != CHECKPOINT_KIND:
+        found = meta.get("kind") if isinstance(meta, dict) else type(meta).__name__
+        raise CheckpointError(f"{directory}: not a {CHECKPOINT_KIND} checkpoint (found {found!r})")
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise CheckpointError(
+            f"{directory}: format version {meta.get('format_version')!r}, this code reads version {FORMAT_VERSION}"
+        )
+    missing = [name for name in ("agent", "config", "leaves") if name not in meta]
+    if missing:
+        raise CheckpointError(f"{directory}: incomplete checkpoint, without {', '.join(missing)}")
     return Checkpoint(
-        path=path,
-        agent=content["agent"],
-        config=content["config"],
-        metadata=content.get("metadata", {}),
-        arrays=content["arrays"],
+        path=directory,
+        step=step,
+        agent=meta["agent"],
+        config=meta["config"],
+        metadata=meta.get("metadata", {}),
+        leaves=meta["leaves"],
     )
+
+
+def restore_checkpoint(checkpoint: Checkpoint, template):
+    """``template``'s pytree (arrays or ShapeDtypeStructs, with the shardings to restore onto) with
+    its leaves read from ``checkpoint``; CheckpointError naming the directory when the shapes
+    differ, the arrays cannot be read, a fingerprint does not match or a value is not finite."""
+    directory = checkpoint.path
+    differences = shape_differences(checkpoint.shapes, template)
+    if differences:
+        raise CheckpointError(f"{directory}: does not fit this configuration: {describe_differences(differences)}")
+    leaves, treedef = jax.tree_util.tree_flatten(template)
+    default = jax.sharding.SingleDeviceSharding(jax.devices()[0])
+
+    def target(leaf):
+        return jax.ShapeDtypeStruct(leaf.shape, leaf.dtype, sharding=getattr(leaf, "sharding", None) or default)
+
+    wanted = {f"{i:05d}": target(leaf) for i, leaf in enumerate(leaves) if np.prod(leaf.shape)}
+    try:
+        with _manager(directory) as manager:
+            args = ocp.args.Composite(**{STATE_ITEM: ocp.args.StandardRestore(wanted)})
+            stored = manager.restore(checkpoint.step, args=args)[STATE_ITEM]
+    except Exception as error:
+        first_line = str(error).splitlines()[0] if str(error) else ""
+        raise CheckpointError(
+            f"{directory}: damaged: its arrays cannot be read ({type(error).__name__}: {first_line})"
+        ) from None
+    restored = []
+    for i, leaf in enumerate(leaves):
+        name = f"{i:05d}"
+        if name in stored:
+            restored.append(stored[name])
+        else:
+            restored.append(jax.device_put(jnp.zeros(leaf.shape, leaf.dtype), target(leaf).sharding))
+    names = [name for name, _, _, _ in checkpoint.leaves]
+    fingerprints = jax.device_get(_fingerprints(restored)).tolist()
+    damaged = [name for name, (*_, saved), now in zip(names, checkpoint.leaves, fingerprints) if saved != now]
+    if damaged:
+        raise CheckpointError(
+            f"{directory}: checksum mismatch in {describe_differences(damaged)}: the checkpoint is damaged or "
+            "was altered"
+        )
+    nonfinite = _nonfinite_names(names, restored)
+    if nonfinite:
+        raise CheckpointError(f"{directory}: {describe_nonfinite(nonfinite)}")
+    return jax.tree_util.tree_unflatten(treedef, restored)
+
+
+def _policy_checksum(content: dict) -> str:
+    """SHA-256 (hex) of a policy file's content but its checksum: the other fields as canonical
+    JSON, then the path, dtype, shape and bytes of every array. It depends on the values alone, not
+    on how msgpack laid them out."""
+    digest = hashlib.sha256()
+    fields = {name: value for name, value in content.items() if name not in ("variables", "checksum")}
+    digest.update(json.dumps(fields, sort_keys=True).encode())
+    for name, array in sorted(flatten_arrays(content["variables"]).items()):
+        array = np.ascontiguousarray(array)
+        digest.update(f"{name}|{array.dtype.str}|{array.shape}|".encode())
+        digest.update(array.reshape(-1).view(np.uint8))
+    return digest.hexdigest()
 
 
 def save_policy(path, agent: str, variables: dict, config: dict, metadata: dict | None = None) -> None:
@@ -224,14 +323,48 @@ def save_policy(path, agent: str, variables: dict, config: dict, metadata: dict 
         "metadata": metadata or {},
         "variables": {name: jax.tree.map(np.asarray, jax.device_get(value)) for name, value in variables.items()},
     }
-    _write(Path(path), content)
+    nonfinite = nonfinite_arrays(flatten_arrays(content["variables"]))
+    if nonfinite:
+        raise ValueError(f"refusing to write {path}: {describe_nonfinite(nonfinite)}")
+    content = {**content, "checksum": _policy_checksum(content)}
+    with atomic_path(path) as temporary:
+        temporary.write_bytes(serialization.msgpack_serialize(content))
 
 
 def read_policy(path) -> dict:
     """The whole content of a policy file (agent, network, config, metadata, variables), unchecked
     against the networks; CheckpointError when missing, corrupt, incomplete, of another format
     version, or holding a NaN or an infinity."""
-    return _read(Path(path), POLICY_KIND)
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: no such file")
+    try:
+        content = serialization.msgpack_restore(path.read_bytes())
+    except Exception as error:
+        raise CheckpointError(f"{path}: not a readable msgpack file ({type(error).__name__}: {error})") from None
+    if not isinstance(content, dict) or content.get("kind") != POLICY_KIND:
+        found = content.get("kind") if isinstance(content, dict) else type(content).__name__
+        raise CheckpointError(f"{path}: not a {POLICY_KIND} file (found {found!r})")
+    if content.get("format_version") != FORMAT_VERSION:
+        raise CheckpointError(
+            f"{path}: format version {content.get('format_version')!r}, this code reads version {FORMAT_VERSION}"
+        )
+    missing = [name for name in POLICY_FIELDS if name not in content]
+    if missing:
+        raise CheckpointError(f"{path}: incomplete {POLICY_KIND} file, without {', '.join(missing)}")
+    if not isinstance(content["variables"], dict):
+        raise CheckpointError(f"{path}: its variables are not a mapping of arrays")
+    if "checksum" in content:
+        try:
+            intact = content["checksum"] == _policy_checksum(content)
+        except (TypeError, ValueError):  # damage that left values JSON or numpy cannot take
+            intact = False
+        if not intact:
+            raise CheckpointError(f"{path}: checksum mismatch: the file is damaged or was altered")
+    nonfinite = nonfinite_arrays(flatten_arrays(content["variables"]))
+    if nonfinite:
+        raise CheckpointError(f"{path}: {describe_nonfinite(nonfinite)}")
+    return content
 
 
 def load_policy_variables(path, expected_agent: str) -> dict:

@@ -1,15 +1,11 @@
 """Double DQN with a Huber loss and a soft (Polyak) target update.
 
-A batch of transitions is a dict:
-
-    obs        observation pytree at s (see `mjx_strike.agent.networks`), leading axis B
-    action     int32 [B], the strike taken
-    reward     float32 [B]
-    next_obs   observation pytree at s', the true next state
-    terminal   bool [B]: the episode really ended at s' (goal reached, target out
-               of bounds); its value is zero, so the target is the reward alone
-    valid      bool [B], optional: false where the physics produced non-finite
-               numbers; such items get zero weight and leave no trace in the update
+A batch is a dict of the replay fields of `mjx_strike.envs.rollout.Transition`
+(`REPLAY_FIELDS`, each with a leading batch axis B, observations as
+`mjx_strike.agent.networks` takes them). The learner reads `obs`, `action`,
+`reward`, `next_obs`, `terminal` (its value is zero: the target is the reward
+alone) and, when present, `valid` (false items get zero weight and leave no
+trace in the update).
 
 Truncation (the strike limit of an episode) is not terminal. A truncated
 transition keeps `terminal` false and bootstraps from its true next

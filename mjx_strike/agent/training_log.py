@@ -71,7 +71,8 @@ def plot_learning_curve(records: list[dict], path, agent: str, paper_budget: int
         label="training episodes (epsilon-greedy)",
     )
     if paper_budget is not None:
-        by_strikes.axvline(paper_budget, color="red", linestyle="--", label=f"paper's budget ({paper_budget:,} strikes)")
+        label = f"paper's budget ({paper_budget:,} strikes)"
+        by_strikes.axvline(paper_budget, color="red", linestyle="--", label=label)
     by_strikes.set_xlabel("training strikes")
     by_time.plot(minutes, success, "o-")
     by_time.set_xlabel("wall-clock minutes (compilation included)")

@@ -6,18 +6,24 @@ from collections.abc import Callable
 from typing import Any
 
 import jax
+import jax.numpy as jnp
 from flax import struct
 
 from mjx_strike.envs.strike_env import State, StrikeEnv
 
 
+# The fields of a Transition that a replay buffer stores and double DQN learns from.
+REPLAY_FIELDS = ("obs", "action", "reward", "next_obs", "terminal", "truncated", "valid")
+
+
 @struct.dataclass
 class Transition:
-    """Transitions with leading axes [T, N].
+    """Strikes of a batch of environments, with leading axes ([T, N] from :func:`rollout`).
 
     ``next_obs`` is the true observation the strike reached (before any auto-reset);
     ``terminal`` (goal or out of bounds) stops bootstrapping, ``truncated`` (strike limit) does
-    not; ``valid`` is False for strikes whose physics went non-finite.
+    not; ``valid`` is False for strikes whose physics went non-finite. The replay items of the
+    trainer are the :data:`REPLAY_FIELDS` of a transition, as a dict (:meth:`replay_item`).
     """
 
     obs: Any
@@ -29,6 +35,39 @@ class Transition:
     truncated: jax.Array
     valid: jax.Array
     metrics: dict
+
+    @classmethod
+    def of_strike(cls, state: State, actions: jax.Array, next_state: State) -> Transition:
+        """The transition of striking ``actions`` in ``state`` (batched), reaching ``next_state``."""
+        return cls(
+            obs=state.obs,
+            action=actions,
+            reward=next_state.reward,
+            done=next_state.done,
+            next_obs=next_state.final_obs,
+            terminal=next_state.terminal,
+            truncated=next_state.truncated,
+            valid=next_state.valid,
+            metrics=next_state.metrics,
+        )
+
+    def replay_item(self) -> dict:
+        """The replay fields of this transition, as the replay buffer and ``dqn`` take them."""
+        return {name: getattr(self, name) for name in REPLAY_FIELDS}
+
+    @staticmethod
+    def example_replay_item(obs) -> dict:
+        """One replay item of zeros (no batch axis) for the observation ``obs`` of one environment,
+        in the dtypes the replay buffer stores."""
+        return {
+            "obs": obs,
+            "action": jnp.zeros((), jnp.int32),
+            "reward": jnp.zeros((), jnp.float32),
+            "next_obs": obs,
+            "terminal": jnp.zeros((), bool),
+            "truncated": jnp.zeros((), bool),
+            "valid": jnp.zeros((), bool),
+        }
 
 
 PolicyFn = Callable[[Any, Any, jax.Array], jax.Array]
@@ -46,18 +85,7 @@ def rollout(
     def one_strike(state, step_key):
         actions = policy_fn(params, state.obs, step_key)
         next_state = env.step(state, actions)
-        transition = Transition(
-            obs=state.obs,
-            action=actions,
-            reward=next_state.reward,
-            done=next_state.done,
-            next_obs=next_state.final_obs,
-            terminal=next_state.terminal,
-            truncated=next_state.truncated,
-            valid=next_state.valid,
-            metrics=next_state.metrics,
-        )
-        return next_state, transition
+        return next_state, Transition.of_strike(state, actions, next_state)
 
     keys = jax.random.split(key, num_steps)
     return jax.lax.scan(one_strike, state, keys)
