@@ -30,17 +30,18 @@ def json_number(value):
 
 
 def append_record(path, record: dict) -> None:
-    """Append one record; after a torn last line (see ``read_records``) on a new line of its own."""
+    """Append one record, rewriting the file atomically; after a torn last line (see
+    ``read_records``) on a new line of its own."""
     path = Path(path)
-    torn = path.is_file() and path.stat().st_size > 0 and not path.read_bytes().endswith(b"\n")
-    with open(path, "a") as f:
-        f.write(("\n" if torn else "") + json.dumps(record) + "\n")
-        f.flush()
+    before = path.read_bytes() if path.is_file() else b""
+    torn = bool(before) and not before.endswith(b"\n")
+    with atomic_path(path) as temporary:
+        temporary.write_bytes(before + (b"\n" if torn else b"") + (json.dumps(record) + "\n").encode())
 
 
 def read_records(path) -> list[dict]:
     """The records of a metrics file (none when it does not exist); a torn line, left by a run
-    killed mid-write (``append_record`` goes on below it), is skipped."""
+    killed mid-write by an earlier version (``append_record`` goes on below it), is skipped."""
     path = Path(path)
     if not path.is_file():
         return []

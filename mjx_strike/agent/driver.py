@@ -1,0 +1,451 @@
+"""The host loop of a training run: everything around the pure training functions of
+``mjx_strike.agent.train``.
+
+:func:`plan_run` checks a run before anything is written (settings, seed, the output directory,
+which it locks against other runs, the checkpoint to resume, the memory) and raises
+:class:`UsageError` for an impossible one. :func:`run_training` then runs the chunks, dispatching
+each before the host work of the last one, tracks the best evaluated policy, writes a checkpoint
+after every chunk and on Ctrl-C, the metrics file, the learning curve and the config, and calls
+``progress_fn(strikes, record)`` after every chunk; it raises :class:`TrainingStopped` when the run
+diverges or runs out of memory.
+
+Files of a run, in its output directory:
+
+  metrics.jsonl         one JSON record per chunk (strikes, wall-clock, loss, epsilon, evaluation)
+  learning_curve.png    evaluation success against strikes and against wall-clock
+  checkpoint/           the whole training state (orbax), after every chunk and on Ctrl-C
+  policy.msgpack        the best evaluated network so far, small enough to ship
+  config.json           the training settings
+  throughput.json       with ``measure_rollout``: training against rollout-only strikes/s
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import math
+import os
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import jax
+
+from mjx_strike import files
+from mjx_strike.agent import checkpoint as checkpoint_lib
+from mjx_strike.agent import training_log
+from mjx_strike.agent.config import PAPER_BUDGET_STRIKES, TrainConfig, default_config, with_settings
+from mjx_strike.agent.train import TrainerState, TrainFunctions, checkpoint_tree, make_train, policy_variables
+
+# Seeds are 32-bit: jax.random.PRNGKey folds larger ones onto these.
+SEED_LIMIT = 2**32
+LOCK_NAME = "train.lock"
+OUTPUT_NAMES = {
+    "checkpoint": "checkpoint",
+    "policy": "policy.msgpack",
+    "metrics": "metrics.jsonl",
+    "curve": "learning_curve.png",
+    "config": "config.json",
+    "throughput": "throughput.json",
+}
+
+
+class UsageError(Exception):
+    """An impossible setting: nothing is written."""
+
+
+class TrainingStopped(Exception):
+    """Training cannot go on (it diverged, or ran out of memory); what was checkpointed before
+    stays."""
+
+
+@dataclasses.dataclass(frozen=True)
+class RunPlan:
+    """A checked training run, with its output directory locked (see :func:`plan_run`)."""
+
+    config: TrainConfig
+    seed: int
+    paths: dict  # {name of OUTPUT_NAMES or "out": Path}
+    resumed: checkpoint_lib.Checkpoint | None
+    fns: TrainFunctions
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainingResult:
+    state: TrainerState | None  # None when interrupted before the first state existed
+    records: list  # every chunk record of the run, earlier runs of a resumed one included
+    summary: dict
+    interrupted: bool  # stopped by Ctrl-C, checkpointed
+
+
+def output_paths(out: Path) -> dict:
+    return {"out": out, **{name: out / file_name for name, file_name in OUTPUT_NAMES.items()}}
+
+
+def claim_output(out: Path, run_scope: contextlib.ExitStack) -> None:
+    """Create ``out`` if missing and lock it against other runs until ``run_scope`` closes; the
+    directories created here are removed again then if the run left nothing in them."""
+    created = [directory for directory in (out, *out.parents) if not directory.exists()]
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        run_scope.callback(files.remove_directories, created)
+        run_scope.enter_context(files.exclusive_lock(out / LOCK_NAME))
+    except files.LockHeld as held:
+        raise UsageError(
+            f"--out {out} is in use by another training run (process {held.pid if held.pid is not None else 'unknown'})"
+        ) from None
+    except OSError as error:
+        raise UsageError(f"--out {out} cannot be written: {error.strerror}") from None
+
+
+def plan_run(
+    out,
+    run_scope: contextlib.ExitStack,
+    *,
+    agent: str | None = None,
+    seed: int | None = None,
+    resume: bool = False,
+    devices: int | None = None,
+    settings: dict | None = None,
+) -> RunPlan:
+    """Everything checked before training starts, with ``out`` locked until ``run_scope`` closes.
+    ``settings`` ({field as ``config.SETTINGS`` names it: value}) change the defaults of ``agent``
+    or, on ``resume``, the checkpoint's config. UsageError naming the first problem."""
+    out = Path(out)
+    paths = output_paths(out)
+    if seed is not None and not 0 <= seed < SEED_LIMIT:
+        raise UsageError(f"--seed must be in [0, {SEED_LIMIT - 1}], got {seed}")
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out} exists and is not a directory")
+    # Locked before the checkpoint is read: another run may be writing it.
+    claim_output(out, run_scope)
+    resumed = None
+    if resume:
+        try:
+            resumed = checkpoint_lib.read_checkpoint(paths["checkpoint"])
+        except checkpoint_lib.CheckpointError as error:
+            raise UsageError(f"cannot resume: {error}") from None
+        where = paths["checkpoint"]
+        if seed is not None and seed != resumed.metadata.get("seed"):
+            raise UsageError(
+                f"cannot resume: {where} was trained with seed {resumed.metadata.get('seed')}, not --seed {seed}"
+            )
+        if agent is not None and agent != resumed.agent:
+            raise UsageError(f"cannot resume: {where} is a checkpoint of the {resumed.agent!r} agent, not of {agent!r}")
+        try:
+            base = TrainConfig.from_dict(resumed.config)
+        except (TypeError, KeyError, ValueError) as error:
+            raise UsageError(f"cannot resume: {where}: unreadable config ({error})") from None
+        # The replay shards are laid out per device: another count would mix them up.
+        if devices is not None and devices != base.devices:
+            raise UsageError(f"cannot resume: {where} was trained on {base.devices} devices, not --devices {devices}")
+        seed = resumed.metadata.get("seed", 0)
+    else:
+        earlier = (paths["checkpoint"], checkpoint_lib.legacy_checkpoint(paths["checkpoint"]))
+        existing = [path for path in earlier if path.exists()]
+        if existing:
+            raise UsageError(
+                f"{out} already holds a training run ({existing[0].name}): pass --resume to continue "
+                "it, or choose another --out"
+            )
+        base = dataclasses.replace(default_config(agent or "lowlevel"), devices=jax.local_device_count())
+        seed = 0 if seed is None else seed
+    values = dict(settings or {})
+    if devices is not None:
+        values["devices"] = devices
+    config = with_settings(base, values)
+    try:
+        config.validate()
+    except ValueError as error:
+        raise UsageError(str(error)) from None
+    available = jax.local_device_count()
+    if config.devices > available:
+        raise UsageError(f"--devices {config.devices}: only {available} local devices are available")
+    fns = make_train(config)
+    if resumed is not None:
+        differences = checkpoint_lib.shape_differences(resumed.shapes, checkpoint_tree(fns.state_shapes))
+        if differences:
+            raise UsageError(
+                f"cannot resume: {resumed.path} does not fit these settings (another --num-envs or "
+                f"--buffer-size?): {checkpoint_lib.describe_differences(differences)}"
+            )
+    check_state_fits_memory(config, fns.state_shapes)
+    return RunPlan(config=config, seed=seed, paths=paths, resumed=resumed, fns=fns)
+
+
+def restore_state(state: TrainerState, checkpoint: checkpoint_lib.Checkpoint) -> TrainerState:
+    """``state`` (from ``init``) with the checkpointed fields read from ``checkpoint``, laid out
+    as ``state``'s; CheckpointError naming the directory when they do not fit or are damaged."""
+    return state.replace(**checkpoint_lib.restore_checkpoint(checkpoint, checkpoint_tree(state)))
+
+
+def host_available_bytes() -> int:
+    """Memory the host can give new allocations without swapping (MemAvailable where the kernel
+    reports it, else the free pages)."""
+    with contextlib.suppress(OSError, ValueError):
+        with open("/proc/meminfo") as meminfo:
+            for line in meminfo:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+
+
+def available_memory(devices) -> tuple[int, str] | None:
+    """(bytes free for new arrays, where) on ``devices``: the host's available memory for CPU
+    devices, which share it; the allocators' headroom summed over accelerators; None where an
+    accelerator does not report it."""
+    if devices[0].platform == "cpu":
+        return host_available_bytes(), "the host"
+    free = 0
+    for device in devices:
+        stats = device.memory_stats() or {}
+        if "bytes_limit" not in stats:
+            return None
+        free += stats["bytes_limit"] - stats.get("bytes_in_use", 0)
+    return free, f"{len(devices)} x {devices[0].device_kind}"
+
+
+def gigabytes(size: int) -> str:
+    return f"{size / 1e9:.2f} GB"
+
+
+def check_state_fits_memory(config: TrainConfig, shapes) -> None:
+    """Refuse a training state that cannot fit: a chunk holds its input and its output state at
+    once (nothing is donated), so twice the state is a lower bound of what training needs."""
+    available = available_memory(jax.devices()[: config.devices])
+    if available is None:
+        return
+    free, where = available
+    state_bytes = sum(leaf.size * leaf.dtype.itemsize for leaf in jax.tree.leaves(shapes))
+    if 2 * state_bytes > free:
+        raise UsageError(
+            f"--num-envs {config.num_envs} with --buffer-size {config.buffer_size} needs at least "
+            f"{gigabytes(2 * state_bytes)} (the training state, {gigabytes(state_bytes)}, twice while a chunk runs), "
+            f"but {where} has {gigabytes(free)} available: lower --num-envs or --buffer-size"
+        )
+
+
+def check_chunk_fits_memory(config: TrainConfig, compiled_chunk) -> None:
+    """Refuse, before it runs, a compiled chunk whose working memory (its output state and XLA's
+    temporary buffers, on each device) cannot fit beside the state already allocated."""
+    available = available_memory(jax.devices()[: config.devices])
+    if available is None:
+        return
+    free, where = available
+    analysis = compiled_chunk.memory_analysis()
+    per_device = analysis.output_size_in_bytes + analysis.temp_size_in_bytes - analysis.alias_size_in_bytes
+    needed = per_device * config.devices
+    if needed > free:
+        raise UsageError(
+            f"a training chunk of --num-envs {config.num_envs} needs {gigabytes(needed)} beyond its input state "
+            f"(XLA's estimate), but {where} has {gigabytes(free)} left: lower --num-envs"
+        )
+
+
+def strike_budget_note(config: TrainConfig) -> str | None:
+    """A note when whole chunks take more than twice the strikes asked for."""
+    planned = config.num_chunks * config.strikes_per_chunk
+    if planned <= 2 * config.total_strikes:
+        return None
+    return (
+        f"note: --total-strikes {config.total_strikes} rounds up to {config.num_chunks} chunk(s) of "
+        f"{config.strikes_per_chunk} strikes ({config.num_envs} environments x {config.strikes_per_iteration} "
+        f"x {config.iterations_per_chunk} iterations): {planned} strikes"
+    )
+
+
+def diverged(metrics) -> bool:
+    """Whether a chunk left NaN or infinity in the networks or the optimiser, or made updates with
+    a non-finite loss (a chunk without updates reports a NaN loss by design)."""
+    return not metrics["learner_finite"] or (metrics["learning_iterations"] > 0 and not math.isfinite(metrics["loss"]))
+
+
+def chunk_record(metrics, **extra) -> dict:
+    record = {name: training_log.json_number(value.item()) for name, value in metrics.items()}
+    record.update(extra)
+    return record
+
+
+def write_json(path: Path, value) -> None:
+    with files.atomic_path(path) as temporary:
+        temporary.write_text(json.dumps(value, indent=1) + "\n")
+
+
+def measure_rollout(fns: TrainFunctions, state: TrainerState, training_rates, path) -> dict:
+    """Time rollout-only chunks (acting and physics, no learning, no evaluation environments) at
+    the training batch size, compare with the training chunks' strikes/s and write the result to
+    ``path``."""
+    compiled = jax.jit(fns.rollout_chunk).lower(state).compile()
+    jax.block_until_ready(compiled(state))  # the first run also warms the device
+    config = fns.config
+    strikes = config.num_envs * config.iterations_per_chunk * config.strikes_per_iteration
+    start = time.perf_counter()
+    jax.block_until_ready(compiled(state))
+    rollout_rate = strikes / (time.perf_counter() - start)
+    training_rate = statistics.median(training_rates)
+    result = {
+        "device": jax.devices()[0].device_kind,
+        "agent": config.agent,
+        "num_envs": config.num_envs,
+        "gradient_steps_per_iteration": config.gradient_steps,
+        "training_strikes_per_s": training_rate,
+        "rollout_only_strikes_per_s": rollout_rate,
+        "ratio": training_rate / rollout_rate,
+    }
+    write_json(path, result)
+    return result
+
+
+def log(message: str) -> None:
+    print(message, file=sys.stderr)
+
+
+def run_training(
+    plan: RunPlan,
+    progress_fn: Callable[[int, dict], None] | None = None,
+    measure_rollout_after: bool = False,
+    started_at: float | None = None,
+) -> TrainingResult:
+    """Train ``plan`` to its strike budget (see the module docstring); ``started_at`` is the
+    ``time.perf_counter()`` that wall-clock counts from (default now). Ctrl-C checkpoints the last
+    finished chunk and returns with ``interrupted`` set."""
+    config, paths, fns, resumed = plan.config, plan.paths, plan.fns, plan.resumed
+    agent = config.agent
+    process_start = time.perf_counter() if started_at is None else started_at
+    metadata = dict(resumed.metadata) if resumed else {"seed": plan.seed}
+    wall_offset = metadata.get("wall_s", 0.0)
+
+    def wall() -> float:
+        return wall_offset + time.perf_counter() - process_start
+
+    records = training_log.read_records(paths["metrics"]) if resumed else []
+    log(
+        f"{agent} agent on {config.devices} x {jax.devices()[0].device_kind}: {config.num_envs} environments, "
+        f"{config.strikes_per_chunk} strikes per chunk, up to {config.total_strikes} strikes -> {paths['out']}"
+    )
+    note = strike_budget_note(config)
+    if note:
+        log(note)
+
+    state = None
+    output_begun = False
+
+    def begin_output() -> None:
+        # config.json and a fresh run's metrics file wait for the first chunk or checkpoint, so
+        # that a run failing at its start leaves nothing behind.
+        nonlocal output_begun
+        if output_begun:
+            return
+        write_json(paths["config"], {"agent": agent, "seed": metadata["seed"], **config.to_dict()})
+        if resumed is None:
+            with files.atomic_path(paths["metrics"]) as temporary:
+                temporary.write_text("")
+        output_begun = True
+
+    def save(current_state) -> None:
+        begin_output()
+        metadata["wall_s"] = wall()
+        checkpoint_lib.save_checkpoint(
+            paths["checkpoint"],
+            int(current_state.chunk),
+            agent,
+            config.to_dict(),
+            checkpoint_tree(current_state),
+            metadata,
+        )
+
+    training_rates = []
+    try:
+        started = time.perf_counter()
+        state = fns.init(jax.random.PRNGKey(metadata["seed"]))
+        if resumed is not None:
+            try:
+                state = restore_state(state, resumed)
+            except checkpoint_lib.CheckpointError as error:
+                raise UsageError(f"cannot resume: {error}") from None
+        jax.block_until_ready(state)
+        init_s = time.perf_counter() - started
+        started = time.perf_counter()
+        # Compiled ahead, for its time and memory estimate; the jitted calls below reuse it.
+        compiled_chunk = fns.run_chunk.lower(state).compile()
+        compile_s = time.perf_counter() - started
+        check_chunk_fits_memory(config, compiled_chunk)
+        best = metadata.get("best_eval_success", -1.0)
+        first = True
+        chunk_start_wall = wall()
+        pending = fns.run_chunk(state) if int(state.strikes) < config.total_strikes else None
+        while pending is not None:
+            new_state, metrics = pending
+            metrics = jax.device_get(metrics)
+            chunk_end_wall = wall()
+            if diverged(metrics):
+                kept = (
+                    f"{paths['checkpoint']} holds the last finite state ({int(state.strikes)} strikes)"
+                    if paths["checkpoint"].exists()
+                    else "no checkpoint was written"
+                )
+                raise TrainingStopped(
+                    f"training diverged in chunk {int(metrics['chunk'])}: the loss or the network went non-finite "
+                    f"(NaN or infinity); nothing of that chunk was saved and {kept}; a lower --learning-rate may help"
+                )
+            # Dispatch the next chunk before the host work, so that the device stays busy.
+            pending = fns.run_chunk(new_state) if metrics["strikes"] < config.total_strikes else None
+            begin_output()
+            chunk_s = chunk_end_wall - chunk_start_wall
+            record = chunk_record(
+                metrics,
+                wall_s=chunk_end_wall,
+                chunk_s=chunk_s,
+                strikes_per_s=config.strikes_per_chunk / chunk_s,
+                eval_policy_strikes=int(state.strikes),
+                eval_policy_wall_s=chunk_start_wall,
+            )
+            if first:
+                record.update(init_s=init_s, compile_s=compile_s)
+                first = False
+            training_rates.append(record["strikes_per_s"])
+            if record["eval_success"] > best:
+                best = record["eval_success"]
+                metadata["best_eval_success"] = best
+                checkpoint_lib.save_policy(
+                    paths["policy"],
+                    agent,
+                    policy_variables(state),
+                    config.to_dict(),
+                    {"eval_success": best, "strikes": record["eval_policy_strikes"], "seed": metadata["seed"]},
+                )
+            state = new_state
+            save(state)
+            training_log.append_record(paths["metrics"], record)
+            records.append(record)
+            training_log.plot_learning_curve(records, paths["curve"], agent, PAPER_BUDGET_STRIKES[agent])
+            if progress_fn is not None:
+                progress_fn(record["strikes"], record)
+            chunk_start_wall = chunk_end_wall
+    except jax.errors.JaxRuntimeError as error:
+        if "RESOURCE_EXHAUSTED" not in str(error):
+            raise
+        raise TrainingStopped(
+            f"out of memory: {str(error).splitlines()[0]}; a smaller --num-envs or --buffer-size needs less"
+        ) from None
+    except KeyboardInterrupt:
+        if state is not None:
+            save(state)
+            log(f"\ninterrupted: checkpoint of {int(state.strikes)} strikes in {paths['checkpoint']}")
+        return TrainingResult(state=state, records=records, summary={}, interrupted=True)
+
+    summary = {
+        "agent": agent,
+        "strikes": int(state.strikes),
+        "wall_s": round(wall(), 1),
+        "best_eval_success": metadata.get("best_eval_success"),
+        "last_eval_success": records[-1]["eval_success"] if records else None,
+    }
+    if training_rates:
+        summary["training_strikes_per_s"] = round(statistics.median(training_rates), 1)
+    if measure_rollout_after and training_rates:
+        summary["throughput"] = measure_rollout(fns, state, training_rates, paths["throughput"])
+    return TrainingResult(state=state, records=records, summary=summary, interrupted=False)
