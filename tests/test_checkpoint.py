@@ -1,8 +1,10 @@
+import dataclasses
 import os
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+import orbax.checkpoint as ocp
 import pytest
 from flax import serialization
 
@@ -20,60 +22,71 @@ def example_tree():
 
 
 def test_checkpoint_round_trip(tmp_path):
-    path = tmp_path / "checkpoint.msgpack"
+    path = tmp_path / "checkpoint"
     tree = example_tree()
-    ckpt.save_checkpoint(path, "lowlevel", {"num_envs": 4, "sizes": [1, 2]}, tree, {"wall_s": 1.5})
-    loaded = ckpt.load_checkpoint(path)
+    ckpt.save_checkpoint(path, 3, "lowlevel", {"num_envs": 4, "sizes": [1, 2]}, tree, {"wall_s": 1.5})
+    loaded = ckpt.read_checkpoint(path)
     assert loaded.agent == "lowlevel" and loaded.config == {"num_envs": 4, "sizes": [1, 2]}
-    assert loaded.metadata == {"wall_s": 1.5}
-    restored = ckpt.unflatten_like(loaded.arrays, tree, path)
+    assert loaded.metadata == {"wall_s": 1.5} and loaded.step == 3
+    restored = ckpt.restore_checkpoint(loaded, tree)
     for have, want in zip(jax.tree.leaves(restored), jax.tree.leaves(tree)):
         assert have.dtype == want.dtype and have.shape == want.shape
         np.testing.assert_array_equal(have, want)
-    assert os.listdir(tmp_path) == ["checkpoint.msgpack"]  # no temporary file left behind
+    # A later step replaces the earlier one once it is complete.
+    ckpt.save_checkpoint(path, 4, "lowlevel", {}, tree)
+    assert ckpt.read_checkpoint(path).step == 4 and sorted(os.listdir(path)) == ["4"]
 
 
 def test_checkpoint_of_another_shape_names_the_leaf(tmp_path):
-    path = tmp_path / "checkpoint.msgpack"
-    ckpt.save_checkpoint(path, "lowlevel", {}, example_tree())
+    path = tmp_path / "checkpoint"
+    ckpt.save_checkpoint(path, 1, "lowlevel", {}, example_tree())
     other = example_tree()
     other["learner"]["w"] = jnp.zeros((2, 4))
     del other["flags"]
     with pytest.raises(ckpt.CheckpointError) as error:
-        ckpt.unflatten_like(ckpt.load_checkpoint(path).arrays, other, path)
+        ckpt.restore_checkpoint(ckpt.read_checkpoint(path), other)
     message = str(error.value)
     assert str(path) in message
     assert "['learner']['w'] has shape (2, 3), expected (2, 4)" in message
     assert "['flags'] is not expected" in message
 
 
-@pytest.mark.parametrize("content", [None, b"not msgpack at all \x00\xff", "wrong_version", "policy"])
+@pytest.mark.parametrize("content", [None, "older msgpack", "a file", "unfinished"])
 def test_unreadable_checkpoints_are_refused_by_name(tmp_path, content):
-    path = tmp_path / "checkpoint.msgpack"
-    if content == "wrong_version":
-        path.write_bytes(serialization.msgpack_serialize({"kind": ckpt.CHECKPOINT_KIND, "format_version": 999}))
-        expected = "format version 999"
-    elif content == "policy":
-        ckpt.save_policy(path, "lowlevel", init_network("lowlevel", jax.random.PRNGKey(0)), {})
-        expected = "not a mjx_strike.agent.checkpoint file"
-    elif content is None:
-        expected = "no such file"
+    path = tmp_path / "checkpoint"
+    if content == "older msgpack":
+        legacy = tmp_path / "checkpoint.msgpack"
+        legacy.write_bytes(serialization.msgpack_serialize({"kind": ckpt.CHECKPOINT_KIND, "format_version": 1}))
+        expected, named = "older msgpack format", legacy
+    elif content == "a file":
+        path.write_bytes(b"not a checkpoint")
+        expected, named = "no such checkpoint directory", path
+    elif content == "unfinished":
+        (path / "7.orbax-checkpoint-tmp-123").mkdir(parents=True)  # a write killed midway
+        expected, named = "holds no complete checkpoint", path
     else:
-        path.write_bytes(content)
-        expected = "not a"
+        expected, named = "no such checkpoint directory", path
     with pytest.raises(ckpt.CheckpointError) as error:
-        ckpt.load_checkpoint(path)
-    assert str(path) in str(error.value) and expected in str(error.value)
+        ckpt.read_checkpoint(path)
+    assert str(named) in str(error.value) and expected in str(error.value)
 
 
-def test_failed_write_keeps_the_old_file(tmp_path):
-    path = tmp_path / "checkpoint.msgpack"
-    ckpt.save_checkpoint(path, "lowlevel", {}, example_tree())
-    before = path.read_bytes()
-    with pytest.raises(Exception):
-        ckpt.save_checkpoint(path, "lowlevel", {"unserialisable": object()}, example_tree())
-    assert path.read_bytes() == before
-    assert os.listdir(tmp_path) == ["checkpoint.msgpack"]
+def test_failed_write_keeps_the_old_checkpoint(tmp_path):
+    path = tmp_path / "checkpoint"
+    ckpt.save_checkpoint(path, 1, "lowlevel", {}, example_tree())
+    with pytest.raises(TypeError):
+        ckpt.save_checkpoint(path, 2, "lowlevel", {"unserialisable": object()}, example_tree())
+    assert ckpt.read_checkpoint(path).step == 1 and os.listdir(path) == ["1"]
+
+
+def test_sharded_checkpoint_restores_onto_the_template_sharding(tmp_path):
+    sharding = jax.sharding.SingleDeviceSharding(jax.devices()[0])
+    tree = {"w": jax.device_put(jnp.arange(8.0), sharding)}
+    ckpt.save_checkpoint(tmp_path / "c", 1, "lowlevel", {}, tree)
+    template = {"w": jax.ShapeDtypeStruct((8,), jnp.float32, sharding=sharding)}
+    restored = ckpt.restore_checkpoint(ckpt.read_checkpoint(tmp_path / "c"), template)
+    assert restored["w"].sharding == sharding
+    np.testing.assert_array_equal(restored["w"], np.arange(8.0))
 
 
 @pytest.mark.parametrize("agent", ["lowlevel", "global"])
@@ -128,15 +141,25 @@ def flip_middle_bytes(path, count=2000):
 
 
 def test_damaged_files_fail_their_checksum(tmp_path):
-    checkpoint_path, policy_path = tmp_path / "checkpoint.msgpack", tmp_path / "policy.msgpack"
-    ckpt.save_checkpoint(checkpoint_path, "lowlevel", {"num_envs": 4}, large_tree(), {"seed": 0})
+    policy_path = tmp_path / "policy.msgpack"
     ckpt.save_policy(policy_path, "lowlevel", init_network("lowlevel", jax.random.PRNGKey(0)), {})
-    for path, load in ((checkpoint_path, ckpt.load_checkpoint), (policy_path, ckpt.read_policy)):
-        load(path)  # intact, with a checksum
-        flip_middle_bytes(path)
-        with pytest.raises(ckpt.CheckpointError) as error:
-            load(path)
-        assert str(path) in str(error.value) and "checksum mismatch" in str(error.value)
+    ckpt.read_policy(policy_path)  # intact, with a checksum
+    flip_middle_bytes(policy_path)
+    with pytest.raises(ckpt.CheckpointError) as error:
+        ckpt.read_policy(policy_path)
+    assert str(policy_path) in str(error.value) and "checksum mismatch" in str(error.value)
+
+
+def test_damaged_checkpoint_arrays_are_refused(tmp_path):
+    path = tmp_path / "checkpoint"
+    tree = large_tree()
+    ckpt.save_checkpoint(path, 1, "lowlevel", {"num_envs": 4}, tree, {"seed": 0})
+    ckpt.restore_checkpoint(ckpt.read_checkpoint(path), tree)  # intact
+    data_file = max((p for p in path.rglob("*") if p.is_file()), key=lambda p: p.stat().st_size)
+    flip_middle_bytes(data_file, count=64)
+    with pytest.raises(ckpt.CheckpointError) as error:
+        ckpt.restore_checkpoint(ckpt.read_checkpoint(path), tree)
+    assert str(path) in str(error.value) and "damaged" in str(error.value)
 
 
 def test_files_without_a_checksum_still_load(tmp_path):
@@ -155,12 +178,13 @@ def test_nonfinite_networks_are_neither_written_nor_read(tmp_path):
     variables = init_network("lowlevel", jax.random.PRNGKey(0))
     variables["params"]["hidden_0"]["kernel"] = variables["params"]["hidden_0"]["kernel"].at[0, 0].set(jnp.nan)
     path = tmp_path / "policy.msgpack"
-    with pytest.raises(ValueError, match=r"non-finite values \(NaN or infinity\) in \['params'\]\['hidden_0'\]\['kernel'\]"):
+    expected = r"non-finite values \(NaN or infinity\) in \['params'\]\['hidden_0'\]\['kernel'\]"
+    with pytest.raises(ValueError, match=expected):
         ckpt.save_policy(path, "lowlevel", variables, {})
     tree = large_tree()
     tree["learner"]["w"] = tree["learner"]["w"].at[5].set(jnp.inf)
     with pytest.raises(ValueError, match="non-finite"):
-        ckpt.save_checkpoint(tmp_path / "checkpoint.msgpack", "lowlevel", {}, tree)
+        ckpt.save_checkpoint(tmp_path / "checkpoint", 1, "lowlevel", {}, tree)
     assert os.listdir(tmp_path) == []
 
     # Files of NaN parameters written without the check (no checksum) are refused on reading.
@@ -170,20 +194,24 @@ def test_nonfinite_networks_are_neither_written_nor_read(tmp_path):
     with pytest.raises(ckpt.CheckpointError) as error:
         ckpt.load_policy_variables(path, "lowlevel")
     assert str(path) in str(error.value) and "['params']['hidden_0']['kernel']" in str(error.value)
-    checkpoint_path = tmp_path / "checkpoint.msgpack"
-    checkpoint = {"kind": ckpt.CHECKPOINT_KIND, "format_version": ckpt.FORMAT_VERSION, "agent": "lowlevel",
-                  "config": {}, "metadata": {}, "arrays": ckpt.flatten_arrays(tree)}  # fmt: skip
-    checkpoint_path.write_bytes(serialization.msgpack_serialize(checkpoint))
+    # A checkpoint whose arrays went non-finite on disk (written as it was, bit by bit) is refused on restoring.
+    finite = large_tree()
+    ckpt.save_checkpoint(tmp_path / "checkpoint", 1, "lowlevel", {}, finite)
+    checkpoint = ckpt.read_checkpoint(tmp_path / "checkpoint")
+    fingerprints = jax.device_get(ckpt._fingerprints(jax.tree.leaves(tree))).tolist()
+    leaves = [[*leaf[:3], fingerprint] for leaf, fingerprint in zip(checkpoint.leaves, fingerprints)]
+    nonfinite = dataclasses.replace(checkpoint, leaves=leaves)
+    with ocp.CheckpointManager((tmp_path / "checkpoint").absolute()) as manager:
+        stored = {f"{i:05d}": leaf for i, leaf in enumerate(jax.tree.leaves(tree))}
+        manager.save(2, args=ocp.args.Composite(state=ocp.args.StandardSave(stored)))
     with pytest.raises(ckpt.CheckpointError) as error:
-        ckpt.load_checkpoint(checkpoint_path)
+        ckpt.restore_checkpoint(dataclasses.replace(nonfinite, step=2), tree)
     assert "non-finite values (NaN or infinity) in ['learner']['w']" in str(error.value)
 
 
-def test_incomplete_files_are_refused_by_name(tmp_path):
-    path = tmp_path / "checkpoint.msgpack"
-    path.write_bytes(serialization.msgpack_serialize({"kind": ckpt.CHECKPOINT_KIND, "format_version": 1, "agent": "x"}))
+def test_incomplete_policy_files_are_refused_by_name(tmp_path):
+    path = tmp_path / "policy.msgpack"
+    path.write_bytes(serialization.msgpack_serialize({"kind": ckpt.POLICY_KIND, "format_version": 1, "agent": "x"}))
     with pytest.raises(ckpt.CheckpointError) as error:
-        ckpt.load_checkpoint(path)
-    assert str(path) in str(error.value) and "incomplete mjx_strike.agent.checkpoint file, without config, arrays" in str(
-        error.value
-    )
+        ckpt.read_policy(path)
+    assert str(path) in str(error.value) and "incomplete mjx_strike.policy file, without variables" in str(error.value)

@@ -18,7 +18,9 @@ SHARDED_CHECKS = textwrap.dedent(
     from mjx_strike.agent import checkpoint as ckpt
     from mjx_strike.agent import dqn
     from mjx_strike.agent import networks
-    from mjx_strike.agent.train import TrainConfig, make_train
+    from mjx_strike.agent.config import TrainConfig
+    from mjx_strike.agent.driver import restore_state
+    from mjx_strike.agent.train import checkpoint_tree, make_train
 
     assert jax.device_count() == 4
     config = TrainConfig(
@@ -80,8 +82,10 @@ SHARDED_CHECKS = textwrap.dedent(
 
     # A checkpoint restores onto the mesh and continues exactly.
     path = sys.argv[1]
-    ckpt.save_checkpoint(path, "lowlevel", config.to_dict(), trainer.checkpoint_tree(states[1]), {"seed": 0})
-    restored = trainer.restore(states[0], ckpt.load_checkpoint(path))
+    ckpt.save_checkpoint(path, 1, "lowlevel", config.to_dict(), checkpoint_tree(states[1]), {"seed": 0})
+    restored = restore_state(states[0], ckpt.read_checkpoint(path))
+    assert all(leaf.sharding == template.sharding for leaf, template in
+               zip(jax.tree.leaves(restored), jax.tree.leaves(states[0])))
     continued, _ = trainer.run_chunk(restored)
     np.testing.assert_array_equal(np.asarray(continued.learner.params["q_values"]["kernel"]),
                                   np.asarray(states[2].learner.params["q_values"]["kernel"]))
@@ -93,7 +97,7 @@ SHARDED_CHECKS = textwrap.dedent(
 def test_sharded_update_matches_one_device_and_sharded_chunks_run(tmp_path):
     env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=4", "JAX_PLATFORMS": "cpu"}
     result = subprocess.run(
-        [sys.executable, "-c", SHARDED_CHECKS, str(tmp_path / "checkpoint.msgpack")],
+        [sys.executable, "-c", SHARDED_CHECKS, str(tmp_path / "checkpoint")],
         env=env,
         capture_output=True,
         text=True,

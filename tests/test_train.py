@@ -1,4 +1,4 @@
-"""The jitted trainer and ``train.py`` on a tiny low-level configuration.
+"""The training functions, the training driver and ``train.py`` on a tiny low-level configuration.
 
 Everything here shares one compiled chunk (``make_train`` is cached per config, and ``train.py``
 runs in-process): compiling MJX on a 2-core CPU costs tens of seconds per program.
@@ -18,11 +18,11 @@ from flax import serialization
 from mjx_strike import files
 from mjx_strike import train as train_cli
 from mjx_strike.agent import checkpoint as ckpt
-from mjx_strike.agent import replay, training_log
-from mjx_strike.agent import train as train_lib
+from mjx_strike.agent import driver, replay, training_log
+from mjx_strike.agent.config import TrainConfig
 from mjx_strike.agent.dqn import DQNConfig, create_train_state
 from mjx_strike.agent.networks import init_network
-from mjx_strike.agent.train import ONE_SHOT_COMPILER_OPTIONS, TrainConfig, make_train
+from mjx_strike.agent.train import ONE_SHOT_COMPILER_OPTIONS, checkpoint_tree, make_train
 from mjx_strike.core import heightmap
 from mjx_strike.envs.strike_env import EnvConfig
 
@@ -153,14 +153,16 @@ def test_replay_keeps_the_true_next_observation(trained):
 
 
 def test_same_seed_gives_the_same_training(trainer, trained):
-    state, _ = trainer.train(jax.random.PRNGKey(0))
+    state = trainer.init(jax.random.PRNGKey(0))
+    for _ in range(TINY.num_chunks):
+        state, _ = trainer.run_chunk(state)
     assert_trees_equal(params_of(state), params_of(trained[0][-1]))
     assert_trees_equal(jax.device_get(state.buffer), jax.device_get(trained[0][-1].buffer))
 
 
 def test_training_is_vmappable_over_seeds(trainer, trained):
     keys = jnp.stack([jax.random.PRNGKey(0), jax.random.PRNGKey(1)])
-    compiled = jax.jit(jax.vmap(trainer.train_jit)).lower(keys).compile(ONE_SHOT_COMPILER_OPTIONS)
+    compiled = jax.jit(jax.vmap(trainer.train)).lower(keys).compile(ONE_SHOT_COMPILER_OPTIONS)
     states, metrics = compiled(keys)
     assert metrics["strikes"].tolist() == [[12, 24], [12, 24]]
     assert metrics["eval_finished"].tolist() == [[1.0, 1.0], [1.0, 1.0]]
@@ -171,7 +173,7 @@ def test_training_is_vmappable_over_seeds(trainer, trained):
     for name in ("obs", "action"):
         np.testing.assert_array_equal(states.buffer.data[name][0, :n], reference[name][:n])
     np.testing.assert_allclose(states.buffer.data["reward"][0, :n], reference["reward"][:n], rtol=1e-3, atol=1e-3)
-    seed0, seed1 = (jax.tree.map(lambda p: p[i], states.learner.params) for i in (0, 1))
+    seed0, seed1 = (jax.tree.map(lambda p, i=i: p[i], states.learner.params) for i in (0, 1))
     assert not np.allclose(seed0["hidden_0"]["kernel"], seed1["hidden_0"]["kernel"])
 
 
@@ -220,7 +222,7 @@ def test_cli_refuses_impossible_settings_and_writes_nothing(cli, tmp_path, capsy
     assert cli.main(["--agent", "upper", "--out", str(out)]) == 2
     assert "invalid choice: 'upper'" in capsys.readouterr().err
     assert cli.main([*TINY_FLAGS, "--out", str(out), "--resume"]) == 2
-    assert "no such file" in capsys.readouterr().err
+    assert "no such checkpoint directory" in capsys.readouterr().err
     assert not out.exists()
 
 
@@ -241,7 +243,7 @@ def test_cli_trains_is_interrupted_and_resumes(cli, trainer, trained, tmp_path, 
     assert records[0]["eval_policy_strikes"] == 0 and records[0]["compile_s"] >= 0
 
     # Without --resume an existing run is not overwritten.
-    before = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
+    before = snapshot(out)
     assert cli.main([*TINY_FLAGS, "--out", str(out)]) == 2
     assert "pass --resume" in capsys.readouterr().err
     # A checkpoint of the other agent or of other shapes is refused, and nothing is written.
@@ -249,10 +251,10 @@ def test_cli_trains_is_interrupted_and_resumes(cli, trainer, trained, tmp_path, 
     assert "checkpoint of the 'lowlevel' agent, not of 'global'" in capsys.readouterr().err
     assert cli.main(["--num-envs", "8", "--out", str(out), "--resume"]) == 2
     err = capsys.readouterr().err
-    assert "does not fit these settings" in err and "['env_state']" in err and str(out / "checkpoint.msgpack") in err
+    assert "does not fit these settings" in err and "['env_state']" in err and str(out / "checkpoint") in err
     assert cli.main(["--seed", "5", "--out", str(out), "--resume"]) == 2
     assert "trained with seed 0, not --seed 5" in capsys.readouterr().err
-    assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == before
+    assert snapshot(out) == before
 
     # A record torn by a kill mid-write is dropped, and the next one is not lost with it.
     with open(out / "metrics.jsonl", "a") as metrics_file:
@@ -263,8 +265,8 @@ def test_cli_trains_is_interrupted_and_resumes(cli, trainer, trained, tmp_path, 
     records = training_log.read_records(out / "metrics.jsonl")
     assert [r["strikes"] for r in records] == [12, 24]
     assert records[1]["eval_policy_strikes"] == 12 and records[1]["wall_s"] > records[0]["wall_s"]
-    resumed = ckpt.load_checkpoint(out / "checkpoint.msgpack")
-    final = trainer.restore(trained[0][-1], resumed)
+    resumed = ckpt.read_checkpoint(out / "checkpoint")
+    final = driver.restore_state(trained[0][-1], resumed)
     assert_trees_equal(params_of(final), params_of(trained[0][-1]))
     assert_trees_equal(jax.device_get(final.env_state.obs), jax.device_get(trained[0][-1].env_state.obs))
     assert int(final.strikes) == 24 and resumed.agent == "lowlevel"
@@ -279,7 +281,7 @@ def test_cli_trains_is_interrupted_and_resumes(cli, trainer, trained, tmp_path, 
     png = (out / "learning_curve.png").read_bytes()
     assert png.startswith(b"\x89PNG")
     assert sorted(os.listdir(out)) == sorted(
-        ["checkpoint.msgpack", "config.json", "learning_curve.png", "metrics.jsonl", "policy.msgpack"]
+        ["checkpoint", "config.json", "learning_curve.png", "metrics.jsonl", "policy.msgpack"]
     )
 
 
@@ -311,13 +313,14 @@ def test_cli_refuses_a_learning_rate_of_infinity(cli, tmp_path, capsys):
 def test_cli_refuses_an_output_another_run_holds(cli, tmp_path, capsys):
     out = tmp_path / "run"
     out.mkdir()
-    lock = out / cli.LOCK_NAME
-    holder = subprocess.Popen([sys.executable, "-c", HOLD_LOCK, files.__file__, str(lock)], stdout=subprocess.PIPE, text=True)
+    lock = out / driver.LOCK_NAME
+    command = [sys.executable, "-c", HOLD_LOCK, files.__file__, str(lock)]
+    holder = subprocess.Popen(command, stdout=subprocess.PIPE, text=True)
     try:
         assert holder.stdout.readline().strip() == "locked"
         assert cli.main([*TINY_FLAGS, "--out", str(out)]) == 2
         assert f"--out {out} is in use by another training run (process {holder.pid})" in error_line(capsys)
-        assert os.listdir(out) == [cli.LOCK_NAME]
+        assert os.listdir(out) == [driver.LOCK_NAME]
     finally:
         holder.kill()  # dies without letting go itself: the kernel drops its lock
         holder.wait()
@@ -353,40 +356,46 @@ def test_cli_refuses_an_output_it_cannot_write(cli, tmp_path, capsys, where):
     assert not out.exists()
 
 
-@pytest.mark.parametrize("damage", ["incomplete", "flipped bytes", "non-finite"])
-def test_cli_refuses_a_damaged_checkpoint(cli, tmp_path, capsys, damage):
+def snapshot(directory) -> dict:
+    """{relative path: bytes} of every file under ``directory``."""
+    return {str(p.relative_to(directory)): p.read_bytes() for p in sorted(directory.rglob("*")) if p.is_file()}
+
+
+@pytest.mark.parametrize("damage", ["older msgpack format", "flipped bytes", "missing step"])
+def test_cli_refuses_a_damaged_or_older_checkpoint(cli, trained, tmp_path, capsys, damage):
     out = tmp_path / "run"
     out.mkdir()
-    path = out / "checkpoint.msgpack"
-    tree = {"learner": {"w": np.linspace(-1.0, 1.0, 20_000, dtype=np.float32)}}
-    content = {"kind": ckpt.CHECKPOINT_KIND, "format_version": ckpt.FORMAT_VERSION, "agent": "lowlevel"}
-    if damage == "incomplete":
-        path.write_bytes(serialization.msgpack_serialize(content))
-        expected = "without config, arrays"
-    elif damage == "flipped bytes":
-        ckpt.save_checkpoint(path, "lowlevel", TINY.to_dict(), tree, {"seed": 0})
-        data = bytearray(path.read_bytes())
-        middle = len(data) // 2
-        data[middle - 1000 : middle + 1000] = bytes(b ^ 0xFF for b in data[middle - 1000 : middle + 1000])
-        path.write_bytes(bytes(data))
-        expected = "checksum mismatch"
+    path = out / "checkpoint"
+    if damage == "older msgpack format":
+        content = {"kind": ckpt.CHECKPOINT_KIND, "format_version": ckpt.FORMAT_VERSION, "agent": "lowlevel"}
+        (out / "checkpoint.msgpack").write_bytes(serialization.msgpack_serialize(content))
+        expected = f"{out / 'checkpoint.msgpack'} is a resume checkpoint of the older msgpack format"
     else:
-        tree["learner"]["w"][7] = np.nan
-        content.update(config=TINY.to_dict(), metadata={"seed": 0}, arrays=ckpt.flatten_arrays(tree))
-        path.write_bytes(serialization.msgpack_serialize(content))
-        expected = "non-finite values (NaN or infinity) in ['learner']['w']"
-    before = path.read_bytes()
+        ckpt.save_checkpoint(path, 1, "lowlevel", TINY.to_dict(), checkpoint_tree(trained[0][1]), {"seed": 0})
+        if damage == "flipped bytes":
+            data_file = max((p for p in path.rglob("*") if p.is_file()), key=lambda p: p.stat().st_size)
+            data = bytearray(data_file.read_bytes())
+            middle = len(data) // 2
+            data[middle : middle + 64] = bytes(b ^ 0xFF for b in data[middle : middle + 64])
+            data_file.write_bytes(bytes(data))
+            expected = "damaged"
+        else:
+            for step in path.iterdir():
+                if step.is_dir():
+                    step.rename(path / f"{step.name}.orbax-checkpoint-tmp-0")  # as a write killed midway leaves it
+            expected = "holds no complete checkpoint"
+    before = snapshot(out)
     assert cli.main(["--out", str(out), "--resume", "--no-progress"]) == 2
     line = error_line(capsys)
-    assert f"cannot resume: {path}" in line and expected in line
-    assert os.listdir(out) == ["checkpoint.msgpack"] and path.read_bytes() == before
+    assert "cannot resume: " in line and expected in line
+    assert snapshot(out) == before
 
 
 def test_cli_reports_running_out_of_memory_at_the_start_and_leaves_nothing(cli, tmp_path, capsys, monkeypatch):
-    def exhausted(self, key):
+    def exhausted(key):
         raise jax.errors.JaxRuntimeError("RESOURCE_EXHAUSTED: Out of memory while trying to allocate 9000000000 bytes.")
 
-    monkeypatch.setattr(train_lib.Trainer, "init", exhausted)
+    monkeypatch.setattr(driver, "make_train", lambda config: make_train(config)._replace(init=exhausted))
     out = tmp_path / "deeper" / "run"
     assert cli.main([*TINY_FLAGS, "--out", str(out)]) == 2
     assert "out of memory: RESOURCE_EXHAUSTED: Out of memory while trying to allocate" in error_line(capsys)
@@ -395,21 +404,24 @@ def test_cli_reports_running_out_of_memory_at_the_start_and_leaves_nothing(cli, 
 
 def test_cli_refuses_a_state_that_cannot_fit_in_memory(cli, trainer, trained, tmp_path, capsys, monkeypatch):
     out = tmp_path / "run"
-    assert cli.check_chunk_fits_memory(TINY, trainer) is None  # the tiny chunk fits this host
-    monkeypatch.setattr(cli, "available_memory", lambda devices: (100_000, "the host"))
+    compiled_chunk = trainer.run_chunk.lower(trained[0][-1]).compile()
+    assert driver.check_chunk_fits_memory(TINY, compiled_chunk) is None  # the tiny chunk fits this host
+    monkeypatch.setattr(driver, "available_memory", lambda devices: (100_000, "the host"))
     assert cli.main([*TINY_FLAGS, "--out", str(out)]) == 2
     line = error_line(capsys)
     assert "--num-envs 4 with --buffer-size 64 needs at least" in line and "the host has 0.00 GB available" in line
     assert not out.exists()
     # The compiled chunk's own estimate, checked before it first runs.
-    with pytest.raises(cli.UsageError, match="a training chunk of --num-envs 4 needs .* beyond its input state"):
-        cli.check_chunk_fits_memory(TINY, trainer)
+    with pytest.raises(driver.UsageError, match="a training chunk of --num-envs 4 needs .* beyond its input state"):
+        driver.check_chunk_fits_memory(TINY, compiled_chunk)
 
 
-def test_a_strike_total_rounded_up_more_than_twofold_is_noted(cli):
-    assert cli.strike_budget_note(TINY) is None  # 24 strikes: two whole chunks of 12
-    note = cli.strike_budget_note(dataclasses.replace(TINY, total_strikes=5))
-    assert note == "note: --total-strikes 5 rounds up to 1 chunk(s) of 12 strikes (4 environments x 1 x 3 iterations): 12 strikes"
+def test_a_strike_total_rounded_up_more_than_twofold_is_noted():
+    assert driver.strike_budget_note(TINY) is None  # 24 strikes: two whole chunks of 12
+    note = driver.strike_budget_note(dataclasses.replace(TINY, total_strikes=5))
+    assert note == (
+        "note: --total-strikes 5 rounds up to 1 chunk(s) of 12 strikes (4 environments x 1 x 3 iterations): 12 strikes"
+    )
 
 
 def test_cli_stops_a_diverging_run_and_keeps_the_last_finite_checkpoint(cli, trainer, trained, tmp_path, capsys):
@@ -418,14 +430,14 @@ def test_cli_stops_a_diverging_run_and_keeps_the_last_finite_checkpoint(cli, tra
     out.mkdir()
     state = trained[0][1]
     huge = state.replace(learner=state.learner.replace(params=jax.tree.map(lambda p: p * 1e30, state.learner.params)))
-    path = out / "checkpoint.msgpack"
-    ckpt.save_checkpoint(path, "lowlevel", TINY.to_dict(), trainer.checkpoint_tree(huge), {"seed": 0})
+    path = out / "checkpoint"
+    ckpt.save_checkpoint(path, 1, "lowlevel", TINY.to_dict(), checkpoint_tree(huge), {"seed": 0})
     training_log.append_record(out / "metrics.jsonl", {"chunk": 1, "strikes": 12})
-    before = {name: (out / name).read_bytes() for name in os.listdir(out)}
+    before = snapshot(out)
     assert cli.main(["--out", str(out), "--resume", "--no-progress"]) == 2
     line = error_line(capsys)
     assert "training diverged in chunk 2: the loss or the network went non-finite" in line
     assert f"{path} holds the last finite state (12 strikes)" in line
     # No policy of NaN parameters, no record of the diverged chunk, nothing new at all.
-    assert sorted(os.listdir(out)) == ["checkpoint.msgpack", "metrics.jsonl"]
-    assert {name: (out / name).read_bytes() for name in before} == before
+    assert sorted(os.listdir(out)) == ["checkpoint", "metrics.jsonl"]
+    assert snapshot(out) == before

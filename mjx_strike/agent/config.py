@@ -15,6 +15,7 @@ PAPER_BUDGET_STRIKES = {"lowlevel": 5350, "global": 183_000}
 # Matrix-product precisions a config may ask for the networks (``jax.default_matmul_precision``).
 MATMUL_PRECISIONS = ("default", "bfloat16", "tensorfloat32", "float32", "highest")
 
+
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
     """Settings of a training run. Strike counts add up over all training environments.

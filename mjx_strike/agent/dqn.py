@@ -1,22 +1,22 @@
 """Double DQN with a Huber loss and a soft (Polyak) target update.
 
-A batch is a dict of the replay fields of `mjx_strike.envs.rollout.Transition`
-(`REPLAY_FIELDS`, each with a leading batch axis B, observations as
-`mjx_strike.agent.networks` takes them). The learner reads `obs`, `action`,
-`reward`, `next_obs`, `terminal` (its value is zero: the target is the reward
-alone) and, when present, `valid` (false items get zero weight and leave no
+A batch is a dict of the replay fields of ``mjx_strike.envs.rollout.Transition``
+(``REPLAY_FIELDS``, each with a leading batch axis B, observations as
+``mjx_strike.agent.networks`` takes them). The learner reads ``obs``, ``action``,
+``reward``, ``next_obs``, ``terminal`` (its value is zero: the target is the reward
+alone) and, when present, ``valid`` (false items get zero weight and leave no
 trace in the update).
 
 Truncation (the strike limit of an episode) is not terminal. A truncated
-transition keeps `terminal` false and bootstraps from its true next
+transition keeps ``terminal`` false and bootstraps from its true next
 observation, because the state it reached still has a future; the episode was
-only cut short for bookkeeping. So the learner never reads a `truncated` flag
+only cut short for bookkeeping. So the learner never reads a ``truncated`` flag
 (a batch may carry one for logging): only the environment's reset uses it, and
-`next_obs` must be the observation before that reset.
+``next_obs`` must be the observation before that reset.
 
-Data-parallel learning: called inside `shard_map` with `axis_name`, each device
-holds a slice of the batch, and `dqn_update` averages the loss, gradients,
-metrics and BatchNorm averages over that axis (`lax.pmean`), so replicated
+Data-parallel learning: called inside ``shard_map`` with ``axis_name``, each device
+holds a slice of the batch, and ``dqn_update`` averages the loss, gradients,
+metrics and BatchNorm averages over that axis (``lax.pmean``), so replicated
 parameters stay identical on every device and, for networks without BatchNorm,
 one step equals the step on the whole batch up to float rounding.
 """
@@ -70,8 +70,8 @@ def make_optimizer(config: DQNConfig) -> optax.GradientTransformation:
 
 
 def create_train_state(variables: dict, config: DQNConfig) -> TrainState:
-    """A train state whose target network starts as a copy of `variables`
-    (from `mjx_strike.agent.networks.init_network`)."""
+    """A train state whose target network starts as a copy of ``variables``
+    (from ``mjx_strike.agent.networks.init_network``)."""
     params = variables["params"]
     batch_stats = variables.get("batch_stats")
     return TrainState(
@@ -91,7 +91,7 @@ def network_variables(params, batch_stats) -> dict:
 
 
 def online_variables(train_state: TrainState) -> dict:
-    """The variables to act with: `apply_q(network, online_variables(s), obs)`."""
+    """The variables to act with: ``apply_q(network, online_variables(s), obs)``."""
     return network_variables(train_state.params, train_state.batch_stats)
 
 
@@ -108,15 +108,15 @@ def double_dqn_targets(q_next_online, q_next_target, reward, terminal, discount)
 
 
 def batch_total(values, axis_name=None):
-    """The sum of `values` over the whole batch: over all shards of `axis_name`, when given."""
+    """The sum of ``values`` over the whole batch: over all shards of ``axis_name``, when given."""
     total = jnp.sum(values)
     return total if axis_name is None else jax.lax.psum(total, axis_name)
 
 
 def masked_huber_loss(predictions, targets, valid, delta, axis_name=None):
-    """Mean Huber loss over the items where `valid` is true (0 when none are).
+    """Mean Huber loss over the items where ``valid`` is true (0 when none are).
 
-    With `axis_name` the batch is split over that axis: each shard returns its
+    With ``axis_name`` the batch is split over that axis: each shard returns its
     share scaled by the number of shards, so that the pmean over shards (of the
     loss and of its gradients) is the mean over the whole batch.
     """
@@ -130,7 +130,7 @@ def masked_huber_loss(predictions, targets, valid, delta, axis_name=None):
 
 def neutralise_invalid(batch: dict) -> dict:
     """The batch with the invalid items replaced by finite dummies (zero
-    observations and reward, terminal, action 0), with `valid` always present.
+    observations and reward, terminal, action 0), with ``valid`` always present.
 
     Masking the loss alone is not enough: a NaN input still turns the masked
     gradient into 0 * NaN = NaN.
@@ -153,7 +153,7 @@ def neutralise_invalid(batch: dict) -> dict:
 
 
 def compute_targets(train_state: TrainState, batch: dict, network, discount: float):
-    """Double-DQN targets of `batch`; both networks use their running averages."""
+    """Double-DQN targets of ``batch``; both networks use their running averages."""
     q_next_online, _ = apply_q(network, online_variables(train_state), batch["next_obs"])
     q_next_target, _ = apply_q(
         network, network_variables(train_state.target_params, train_state.target_batch_stats), batch["next_obs"]
@@ -163,8 +163,8 @@ def compute_targets(train_state: TrainState, batch: dict, network, discount: flo
 
 
 def dqn_loss(params, batch_stats, batch: dict, targets, network, huber_delta: float, axis_name=None):
-    """Huber loss of Q_online(s, a) against `targets`, averaged over valid items
-    (this shard's share of it with `axis_name`, see `masked_huber_loss`).
+    """Huber loss of Q_online(s, a) against ``targets``, averaged over valid items
+    (this shard's share of it with ``axis_name``, see ``masked_huber_loss``).
 
     Returns (loss, (new_batch_stats, q_taken)). BatchNorm runs in training mode
     with statistics of the valid items only (of all items when none of this
@@ -182,10 +182,10 @@ def dqn_loss(params, batch_stats, batch: dict, targets, network, huber_delta: fl
 
 
 def dqn_update(train_state: TrainState, batch: dict, network, config: DQNConfig, axis_name=None):
-    """One gradient step on `batch`, then the soft target update
+    """One gradient step on ``batch``, then the soft target update
     target <- tau * online + (1 - tau) * target (weights and BatchNorm averages).
 
-    With `axis_name` (inside `shard_map`, `train_state` replicated, `batch` this
+    With ``axis_name`` (inside ``shard_map``, ``train_state`` replicated, ``batch`` this
     device's slice of the global batch) the loss, gradients, metrics and new
     BatchNorm averages are averaged over that axis before the optimiser step,
     so every device takes the same step. Without BatchNorm that step is the

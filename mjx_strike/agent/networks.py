@@ -7,7 +7,7 @@ Observations are pytrees with one leading batch axis:
 - "global" (scene-aware agent): a dict {"heightmap": [B, 224, 224, 1],
   "vector": [B, 6]}. A single dict rather than two arguments, so that one
   observation pytree flows unchanged through the replay buffer, the batch and
-  `apply_q` for both agents.
+  ``apply_q`` for both agents.
 
 Both networks return Q-values [B, 16], one per strike direction 2*pi*i/16.
 """
@@ -111,11 +111,11 @@ class GlobalQNetwork(nn.Module):
     """CNN1 (height map -> 13x13x64), MLP1 (6-d pose and goal -> 16), concat
     10816 + 16 = 10832 features, MLP2 (3 dense layers -> 16 Q-values).
 
-    BatchNorm: with `train=True` each BatchNorm normalises with the statistics
-    of the batch (of the items where `mask` is true, when given) and the caller
-    must make `batch_stats` mutable to receive the updated running averages;
-    with `train=False` (acting, bootstrapping) it uses the running averages.
-    `apply_q` handles this for both networks.
+    BatchNorm: with ``train=True`` each BatchNorm normalises with the statistics
+    of the batch (of the items where ``mask`` is true, when given) and the caller
+    must make ``batch_stats`` mutable to receive the updated running averages;
+    with ``train=False`` (acting, bootstrapping) it uses the running averages.
+    ``apply_q`` handles this for both networks.
     """
 
     mlp1_sizes: Sequence[int] = (64, 16)
@@ -139,7 +139,7 @@ class GlobalQNetwork(nn.Module):
 
 
 def make_network(agent: str) -> nn.Module:
-    """The Q-network of `agent` ("lowlevel" or "global")."""
+    """The Q-network of ``agent`` ("lowlevel" or "global")."""
     if agent == "lowlevel":
         return LowLevelQNetwork()
     if agent == "global":
@@ -148,7 +148,7 @@ def make_network(agent: str) -> nn.Module:
 
 
 def example_observation(agent: str, batch_size: int = 1):
-    """A zero observation pytree of `agent` with a leading batch axis."""
+    """A zero observation pytree of ``agent`` with a leading batch axis."""
     vector = jnp.zeros((batch_size, POSE_GOAL_DIM), jnp.float32)
     if agent == "lowlevel":
         return vector
@@ -158,16 +158,16 @@ def example_observation(agent: str, batch_size: int = 1):
 
 
 def init_network(agent: str, key: jax.Array) -> dict:
-    """Fresh variables of `agent`'s network: {"params"} or {"params", "batch_stats"}."""
+    """Fresh variables of ``agent``'s network: {"params"} or {"params", "batch_stats"}."""
     return make_network(agent).init(key, example_observation(agent))
 
 
 def apply_q(network: nn.Module, variables: dict, obs, train: bool = False, mask: jax.Array | None = None):
     """Q-values [B, 16] and the new batch_stats (None for a network without BatchNorm).
 
-    `train=True` normalises with batch statistics (restricted to the items
-    where the boolean `mask` [B] is true, when given) and returns the updated
-    running averages; `train=False` uses the running averages and returns them
+    ``train=True`` normalises with batch statistics (restricted to the items
+    where the boolean ``mask`` [B] is true, when given) and returns the updated
+    running averages; ``train=False`` uses the running averages and returns them
     unchanged.
     """
     if "batch_stats" not in variables:

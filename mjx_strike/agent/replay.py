@@ -1,6 +1,6 @@
 """A device-resident ring buffer of transitions, usable inside jax.jit and lax.scan.
 
-Items are any pytree of arrays (for DQN, the batch dict of `mjx_strike.agent.dqn`).
+Items are any pytree of arrays (for DQN, the batch dict of ``mjx_strike.agent.dqn``).
 The buffer stores them with a leading capacity axis; once full, each insert
 overwrites the oldest items.
 """
@@ -24,7 +24,7 @@ class ReplayBuffer:
 
 
 def replay_init(example_item, capacity: int) -> ReplayBuffer:
-    """An empty buffer for items shaped like `example_item` (one item, no batch
+    """An empty buffer for items shaped like ``example_item`` (one item, no batch
     axis; arrays or anything with .shape and .dtype such as jax.ShapeDtypeStruct)."""
     if capacity < 1:
         raise ValueError(f"replay capacity must be >= 1, got {capacity}")
@@ -42,7 +42,7 @@ def replay_init(example_item, capacity: int) -> ReplayBuffer:
 
 
 def replay_add_batch(buffer: ReplayBuffer, items) -> ReplayBuffer:
-    """Insert `items` (same pytree as the buffer's items, leading batch axis B),
+    """Insert ``items`` (same pytree as the buffer's items, leading batch axis B),
     wrapping around the end; requires B <= capacity (checked at trace time)."""
     capacity = buffer.capacity
     leaves = jax.tree_util.tree_leaves(items)
@@ -75,7 +75,7 @@ def replay_add_batch(buffer: ReplayBuffer, items) -> ReplayBuffer:
 
 
 def replay_sample(buffer: ReplayBuffer, key: jax.Array, batch_size: int):
-    """`batch_size` items drawn uniformly, with replacement, from the filled slots.
+    """``batch_size`` items drawn uniformly, with replacement, from the filled slots.
 
     An empty buffer yields its zero-initialised first slot: fill it first.
     """

@@ -349,9 +349,7 @@ def make_train(config: TrainConfig) -> TrainFunctions:
         state_shardings = sharding.named_shardings(mesh, specs)
         metric_shardings = NamedSharding(mesh, P())
         init = jax.jit(init_state, out_shardings=state_shardings, compiler_options=ONE_SHOT_COMPILER_OPTIONS)
-        sharded_chunk = sharding.data_parallel(
-            chunk, mesh, in_specs=(specs,), out_specs=(specs, P())
-        )
+        sharded_chunk = sharding.data_parallel(chunk, mesh, in_specs=(specs,), out_specs=(specs, P()))
         run_chunk = jax.jit(sharded_chunk, out_shardings=(state_shardings, metric_shardings))
 
     def train(key) -> tuple[TrainerState, dict]:
