@@ -344,6 +344,7 @@ def make_train(config: TrainConfig) -> TrainFunctions:
         state_shardings = None
         init = jax.jit(init_state, compiler_options=ONE_SHOT_COMPILER_OPTIONS)
         run_chunk = jax.jit(chunk)
+        traced_chunk = chunk
     else:
         specs = _state_specs(state_shapes)
         state_shardings = sharding.named_shardings(mesh, specs)
@@ -351,11 +352,12 @@ def make_train(config: TrainConfig) -> TrainFunctions:
         init = jax.jit(init_state, out_shardings=state_shardings, compiler_options=ONE_SHOT_COMPILER_OPTIONS)
         sharded_chunk = sharding.data_parallel(chunk, mesh, in_specs=(specs,), out_specs=(specs, P()))
         run_chunk = jax.jit(sharded_chunk, out_shardings=(state_shardings, metric_shardings))
+        traced_chunk = sharded_chunk
 
     def train(key) -> tuple[TrainerState, dict]:
         """The whole budget, pure and traceable (jit, vmap over keys); metrics come stacked with a
         leading [num_chunks] axis."""
-        return jax.lax.scan(lambda state, _: run_chunk(state), init(key), None, length=config.num_chunks)
+        return jax.lax.scan(lambda state, _: traced_chunk(state), init_state(key), None, length=config.num_chunks)
 
     return TrainFunctions(
         config=config,
