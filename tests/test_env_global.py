@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from mjx_strike import EnvConfig, StrikeEnv
-from mjx_strike.sim.model import KIND_BOX
+from mjx_strike.core.shapes import ShapeKind, bounding_radius
 
 N = 2
 
@@ -46,7 +46,8 @@ def test_sampled_layouts_do_not_overlap(env):
         return params, env.sample_layout(jax.random.fold_in(key, 1), params)
 
     params, (target, obstacles, goal) = jax.jit(jax.vmap(layout))(keys)
-    target_r, obstacle_r = jax.vmap(env._bounding_radii)(params)
+    target_r = bounding_radius(ShapeKind.BOX, params.target_size)
+    obstacle_r = bounding_radius(params.obstacle_kind, params.obstacle_size)
     centres = np.concatenate([np.asarray(target)[:, None, :2], np.asarray(obstacles)[..., :2]], 1)
     radii = np.concatenate([np.asarray(target_r)[:, None], np.asarray(obstacle_r)], 1)
     for c, r, g in zip(centres, radii, np.asarray(goal)):
@@ -60,7 +61,7 @@ def test_sampled_layouts_do_not_overlap(env):
 def test_collision_penalty_is_the_obstacle_displacement(env, start, step):
     # Target at the centre, a box obstacle right in front of it along +x, struck along +x.
     params = start.params.replace(
-        obstacle_kind=jnp.full((N, 2), KIND_BOX),
+        obstacle_kind=jnp.full((N, 2), ShapeKind.BOX),
         obstacle_size=jnp.tile(jnp.array([0.04, 0.04, 0.04]), (N, 2, 1)),
         target_size=jnp.tile(jnp.array([0.1, 0.1, 0.03]), (N, 1)),
     )

@@ -18,11 +18,13 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
+from mjx_strike.core.heightmap import HEIGHTMAP_RESOLUTION
 from mjx_strike.core.strike import NUM_ACTIONS
+from mjx_strike.core.tasks import TASKS
 
 POSE_GOAL_DIM = 6
-HEIGHTMAP_SHAPE = (224, 224, 1)
-AGENTS = ("lowlevel", "global")
+HEIGHTMAP_SHAPE = (HEIGHTMAP_RESOLUTION, HEIGHTMAP_RESOLUTION, 1)
+AGENTS = TASKS
 
 # Momentum of the BatchNorm running averages: 0.9 tracks the statistics of a
 # network that keeps changing under DQN within ~10 updates (flax's 0.99 lags ~100).

@@ -13,14 +13,8 @@ Image convention (the picture a camera above the table sees, robot at the bottom
   on the table, so an object's top is at z = height.
 
 Objects are described by arrays over K slots (target plus obstacles, padded as needed):
-``shape_kinds`` int32 [K] (SHAPE_BOX or SHAPE_CYLINDER), ``poses`` [K, 3] = (x, y, yaw),
-``sizes`` [K, 3] = (length, breadth, height) full extents for boxes and (radius, unused, height)
-for cylinders, ``valid`` bool [K] (absent slots contribute nothing).
-
-Cost: one map is resolution**2 float32 values, 224 * 224 * 4 bytes = 200 KB, so replay buffers
-store poses and sizes and maps are rendered when a batch is sampled (256 maps = 51 MB). The work
-is a handful of fused elementwise operations per pixel and object, O(K * resolution**2), with no
-gathers, so rendering a vmapped batch costs far less than the network that reads it.
+``shape_kinds`` int32 [K] (``shapes.ShapeKind``), ``poses`` [K, 3] = (x, y, yaw), ``sizes`` [K, 3]
+in the convention of ``shapes``, ``valid`` bool [K] (absent slots contribute nothing).
 
 Everything is jax.numpy in float32 and jit/vmap-clean; ``resolution`` and ``half_extent`` are
 static Python numbers.
@@ -28,8 +22,12 @@ static Python numbers.
 
 import jax.numpy as jnp
 
-SHAPE_BOX = 0
-SHAPE_CYLINDER = 1
+from mjx_strike.core.shapes import TABLE_HALF_EXTENT, ShapeKind
+
+# The side of every height map, in pixels: what the environments render and the network reads.
+HEIGHTMAP_RESOLUTION = 224
+# The kinds under this module's former names, which the training tests build observations with.
+SHAPE_BOX, SHAPE_CYLINDER = ShapeKind.BOX, ShapeKind.CYLINDER
 
 
 def _pixel_axes(resolution, half_extent):
@@ -41,27 +39,7 @@ def _pixel_axes(resolution, half_extent):
     return xs, ys
 
 
-def pixel_centers(resolution=224, half_extent=0.25):
-    """World (x, y) of every pixel centre: float32 [resolution, resolution, 2], indexed [row, col]."""
-    xs, ys = _pixel_axes(resolution, half_extent)
-    grid_x = jnp.broadcast_to(xs[None, :], (resolution, resolution))
-    grid_y = jnp.broadcast_to(ys[:, None], (resolution, resolution))
-    return jnp.stack([grid_x, grid_y], axis=-1)
-
-
-def world_to_pixel(xy, resolution=224, half_extent=0.25):
-    """(row, col) int32 indices of the pixel containing each world point; xy [..., 2] -> [..., 2].
-
-    Points off the table give indices outside [0, resolution); they are not clipped.
-    """
-    xy = jnp.asarray(xy, dtype=jnp.float32)
-    pixel_size = 2.0 * half_extent / resolution
-    col = jnp.floor((xy[..., 0] + half_extent) / pixel_size)
-    row = jnp.floor((half_extent - xy[..., 1]) / pixel_size)
-    return jnp.stack([row, col], axis=-1).astype(jnp.int32)
-
-
-def render_heightmap(shape_kinds, poses, sizes, valid, resolution=224, half_extent=0.25):
+def render_heightmap(shape_kinds, poses, sizes, valid, resolution=HEIGHTMAP_RESOLUTION, half_extent=TABLE_HALF_EXTENT):
     """Height map float32 [resolution, resolution] of K boxes and cylinders (see module docstring)."""
     shape_kinds = jnp.asarray(shape_kinds, dtype=jnp.int32)
     poses = jnp.asarray(poses, dtype=jnp.float32)
@@ -88,13 +66,9 @@ def render_heightmap(shape_kinds, poses, sizes, valid, resolution=224, half_exte
     radius = per_object(sizes[:, 0])
     inside_box = (jnp.abs(u) <= half_length) & (jnp.abs(v) <= half_breadth)
     inside_cylinder = u * u + v * v <= radius * radius
-    is_cylinder = per_object(shape_kinds == SHAPE_CYLINDER)
+    is_cylinder = per_object(shape_kinds == ShapeKind.CYLINDER)
     covered = jnp.where(is_cylinder, inside_cylinder, inside_box) & per_object(valid)
 
     heights = jnp.where(covered, per_object(sizes[:, 2]), 0.0)
     return jnp.max(heights, axis=0, initial=0.0).astype(jnp.float32)
 
-
-def as_network_input(hmap):
-    """Add the trailing channel axis a CNN expects: [..., H, W] -> [..., H, W, 1]."""
-    return hmap[..., None]

@@ -99,7 +99,7 @@ def inverse_kinematics(flange, branch=BRANCH):
     """Joint angles [..., 6] placing the flange at the base-frame pose ``flange`` [..., 4, 4].
 
     Returns ``(q, reachable)``: ``reachable`` is False where the pose is outside the workspace
-    (a closed-form step has no real solution), at a wrist singularity, or outside the joint limits.
+    (a closed-form step has no real solution) or at a wrist singularity.
     """
     shoulder_sign, wrist_sign, elbow_sign = branch
     d1, _, _, d4, d5, d6 = DH_D
@@ -141,16 +141,13 @@ def inverse_kinematics(flange, branch=BRANCH):
     q4 = jnp.arctan2(t34[..., 1, 0], t34[..., 0, 0])
 
     q = jnp.stack([q1, q2, q3, q4, q5, q6], -1)
+    # Wrapped to [-pi, pi), every angle lies inside the joint limits, so they need no check.
     q = (q + jnp.pi) % (2 * jnp.pi) - jnp.pi
-    within_limits = jnp.all(
-        (q >= jnp.asarray(JOINT_LOWER)) & (q <= jnp.asarray(JOINT_UPPER)), axis=-1
-    )
     reachable = (
         (shoulder_ratio <= 1.0)
         & (jnp.abs(wrist_ratio) <= 1.0)
         & (jnp.abs(elbow_ratio) <= 1.0)
         & (jnp.abs(s5) > 1e-6)
-        & within_limits
     )
     return q, reachable
 

@@ -23,6 +23,7 @@ import numpy as np
 from flax import struct
 
 from mjx_strike.core import kinematics
+from mjx_strike.core.shapes import ShapeKind
 
 NUM_ACTIONS = 16
 
@@ -88,7 +89,7 @@ class StrikePlan:
     tip_path: jax.Array  # [S, 3] tip positions during the stroke (forward kinematics of joints)
     tip_velocity: jax.Array  # [S, 3] commanded tip velocity
     joint_path: jax.Array  # [S, 6] UR5 joint angles along the stroke
-    reachable: jax.Array  # [] bool: every stroke point reachable within the joint limits
+    reachable: jax.Array  # [] bool: every stroke point inside the arm's workspace
 
 
 def push_direction(action):
@@ -175,12 +176,12 @@ def transfer_path(start_tip, end_tip, config: StrikeConfig, max_step: float):
     return np.concatenate(points)
 
 
-def tip_start_blocked(tip, obstacle_is_cylinder, obstacle_poses, obstacle_sizes, obstacle_present, config: StrikeConfig):
+def tip_start_blocked(tip, obstacle_kinds, obstacle_poses, obstacle_sizes, obstacle_present, config: StrikeConfig):
     """Per obstacle [M]: whether the tip, coming down onto ``tip`` [3], would land on it.
 
     The arm reaches the pre-strike point from above, so a point over an obstacle's footprint
     (grown by the tip's radius) and below its top cannot be reached without pushing it down:
-    such strikes are not executed. Sizes are full extents; cylinders are [radius, radius, height].
+    such strikes are not executed. Kinds and sizes as in ``shapes``.
     """
     offset = tip[:2] - obstacle_poses[:, :2]
     c, s = jnp.cos(obstacle_poses[:, 2]), jnp.sin(obstacle_poses[:, 2])
@@ -189,6 +190,6 @@ def tip_start_blocked(tip, obstacle_is_cylinder, obstacle_poses, obstacle_sizes,
     reach = config.tip_radius
     over_box = (jnp.abs(u) <= obstacle_sizes[:, 0] / 2 + reach) & (jnp.abs(v) <= obstacle_sizes[:, 1] / 2 + reach)
     over_cylinder = jnp.hypot(u, v) <= obstacle_sizes[:, 0] + reach
-    over = jnp.where(obstacle_is_cylinder, over_cylinder, over_box)
+    over = jnp.where(obstacle_kinds == ShapeKind.CYLINDER, over_cylinder, over_box)
     below_top = tip[2] - reach < obstacle_sizes[:, 2]
     return over & below_top & obstacle_present

@@ -1,11 +1,11 @@
 """The plain-MuJoCo twin of the strike environment: the whole UR5 arm, one scene, one strike a step.
 
-The MJX environment (``env.py``) drives a lone striking sphere along the arm's tip path; this twin
+The MJX environment (``strike_env``) drives a lone striking sphere along the arm's tip path; this twin
 compiles ``model.full_model`` for one :class:`~mjx_strike.scene.schema.Scene` with its exact sizes and
 drives the six arm joints on their position servos. Both decode a strike with the same code
-(``strike.strike_plan``, ``kinematics``), and they share the observation, reward, success and
-out-of-bounds rules, so a policy trained in MJX runs here unchanged and the parity test measures
-what the simulated arm changes.
+(``strike.strike_plan``, ``kinematics``), and they share the observation (``envs.observation``)
+and the reward, success and out-of-bounds rules (``core.rules``), so a policy trained in MJX runs
+here unchanged and the parity test measures what the simulated arm changes.
 
 One strike, as the arm executes it: from where the tip is, up to the safe height, across, and down
 to the pre-strike point (``strike.transfer_path``); a dwell there; the stroke of ``strike_plan``;
@@ -29,10 +29,14 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from mjx_strike.core import heightmap, kinematics
+from mjx_strike.core import kinematics
 from mjx_strike.core import strike as strike_lib
-from mjx_strike.envs.strike_env import EnvConfig, free_joint_qpos, strike_outcome, yaw_of_quaternion
-from mjx_strike.scene.schema import TABLE_HALF_EXTENT, Scene, SceneError
+from mjx_strike.core.poses import free_joint_qpos, yaw_of_quaternion
+from mjx_strike.core.rules import strike_outcome
+from mjx_strike.core.shapes import KIND_OF_SHAPE, ShapeKind
+from mjx_strike.envs import observation
+from mjx_strike.envs.strike_env import EnvConfig
+from mjx_strike.scene.schema import Scene, SceneError
 from mjx_strike.sim import model as model_lib
 
 
@@ -51,7 +55,8 @@ def scene_to_params(scene: Scene, defaults: ObjectDefaults = ObjectDefaults()):
 
     M is 0 for a scene without obstacles (the model is then compiled without obstacle bodies) and
     ``model.NUM_OBSTACLE_SLOTS`` otherwise; slots the scene does not fill are marked absent.
-    Cylinders become ``KIND_CYLINDER`` with size [r, r, h], cubes and cuboids ``KIND_BOX``.
+    Kinds and sizes follow ``core.shapes`` (a cylinder's [radius, height] becomes
+    [radius, radius, height]).
     """
     count = len(scene.obstacles)
     if count > model_lib.NUM_OBSTACLE_SLOTS:
@@ -60,14 +65,14 @@ def scene_to_params(scene: Scene, defaults: ObjectDefaults = ObjectDefaults()):
             f"{model_lib.NUM_OBSTACLE_SLOTS} obstacle slots"
         )
     slots = model_lib.NUM_OBSTACLE_SLOTS if count else 0
-    kind = np.full(slots, model_lib.KIND_BOX, np.int32)
+    kind = np.full(slots, ShapeKind.BOX, np.int32)
     size = np.tile(np.array([0.05, 0.05, 0.04]), (slots, 1))
     mass = np.full(slots, defaults.obstacle_mass)
     present = np.zeros(slots, bool)
     poses = np.zeros((slots, 3))
     for i, obstacle in enumerate(scene.obstacles):
-        if obstacle.shape == "cylinder":
-            kind[i] = model_lib.KIND_CYLINDER
+        kind[i] = KIND_OF_SHAPE[obstacle.shape]
+        if kind[i] == ShapeKind.CYLINDER:
             size[i] = (obstacle.size[0], obstacle.size[0], obstacle.size[1])
         else:
             size[i] = obstacle.size
@@ -144,7 +149,7 @@ def _decode_strike(target_pose, target_size, action, config, timestep):
 # slowly (hundreds of milliseconds a call) for an evaluation loop.
 _decode_strike_jit = jax.jit(_decode_strike, static_argnums=(3, 4))
 _tip_ik_jit = jax.jit(kinematics.tip_inverse_kinematics)
-_render_heightmap_jit = jax.jit(heightmap.render_heightmap, static_argnames=("resolution", "half_extent"))
+_observe_jit = jax.jit(observation.observe, static_argnums=(0, 1))
 _tip_start_blocked_jit = jax.jit(strike_lib.tip_start_blocked, static_argnums=(5,))
 
 
@@ -248,7 +253,7 @@ class MujocoStrikeEnv:
         idx = self.index
         for slot, (box, cylinder) in enumerate(zip(idx.obstacle_box_geoms, idx.obstacle_cylinder_geoms)):
             if self.params.obstacle_present[slot]:
-                unused = cylinder if self.params.obstacle_kind[slot] == model_lib.KIND_BOX else box
+                unused = cylinder if self.params.obstacle_kind[slot] == ShapeKind.BOX else box
                 self.model.geom_contype[unused] = 0
                 self.model.geom_conaffinity[unused] = 0
 
@@ -302,40 +307,21 @@ class MujocoStrikeEnv:
         return self.data.site_xpos[self.index.tip_site].copy()
 
     def observe(self) -> np.ndarray | dict:
-        """The observation env.py's ``observe`` gives for the same poses (float32)."""
+        """The observation the MJX environment gives for the same poses (``envs.observation``),
+        as float32 NumPy arrays; only the present obstacles are seen."""
         target, obstacles = self.object_poses()
-        vector = np.concatenate([target, self.goal]).astype(np.float32)
-        if self.config.task == "lowlevel":
-            return vector
-        kinds, poses, sizes = self.scene_geometry(target, obstacles)
-        obs = {"vector": vector, "object_kinds": kinds, "object_poses": poses, "object_sizes": sizes}
-        if self.config.render_heightmap:
-            obs["heightmap"] = self.heightmap(kinds, poses, sizes)
-        return obs
-
-    def scene_geometry(self, target, obstacles):
-        """Kinds [K], poses [K, 3] and sizes [K, 3] of the target and the present obstacles."""
         present = np.asarray(self.params.obstacle_present)
-        is_box = np.asarray(self.params.obstacle_kind)[present] == model_lib.KIND_BOX
-        kinds = np.concatenate(
-            [[heightmap.SHAPE_BOX], np.where(is_box, heightmap.SHAPE_BOX, heightmap.SHAPE_CYLINDER)]
-        ).astype(np.int32)
-        poses = np.concatenate([target[None], obstacles]).astype(np.float32)
-        sizes = np.concatenate(
-            [np.asarray(self.params.target_size)[None], np.asarray(self.params.obstacle_size)[present]]
-        ).astype(np.float32)
-        return kinds, poses, sizes
-
-    def heightmap(self, kinds, poses, sizes) -> np.ndarray:
-        hmap = _render_heightmap_jit(
-            kinds,
-            poses,
-            sizes,
-            np.ones(len(kinds), bool),
-            resolution=self.config.heightmap_resolution,
-            half_extent=TABLE_HALF_EXTENT,
+        obs = _observe_jit(
+            self.config.task,
+            self.config.render_heightmap,
+            target,
+            obstacles,
+            self.goal,
+            np.asarray(self.params.target_size, np.float32),
+            np.asarray(self.params.obstacle_kind)[present],
+            np.asarray(self.params.obstacle_size, np.float32)[present],
         )
-        return np.asarray(hmap)[..., None]
+        return jax.tree.map(np.asarray, obs)
 
     # --------------------------------------------------------------------------- strike
     def _smooth(self, held, path):
@@ -359,7 +345,7 @@ class MujocoStrikeEnv:
         kinds = np.asarray(self.params.obstacle_kind)[present]
         blocked = _tip_start_blocked_jit(
             jnp.asarray(tip, jnp.float32),
-            jnp.asarray(kinds == model_lib.KIND_CYLINDER),
+            jnp.asarray(kinds),
             jnp.asarray(poses, jnp.float32),
             jnp.asarray(np.asarray(self.params.obstacle_size)[present], jnp.float32),
             jnp.ones(len(poses), bool),
@@ -443,7 +429,7 @@ class MujocoStrikeEnv:
         return self._outcome(action, motion, before_target, before_obstacles, np.array(target_path))
 
     def _outcome(self, action, motion, before_target, before_obstacles, target_path) -> StrikeOutcome:
-        """Reward, success and out-of-bounds through ``env.strike_outcome``, as in MJX."""
+        """Reward, success and out-of-bounds through ``rules.strike_outcome``, as in MJX."""
         target, obstacles = self.object_poses()
         displacement = np.linalg.norm(obstacles[:, :2] - before_obstacles[:, :2], axis=1)
         result = strike_outcome(

@@ -1,15 +1,14 @@
-"""The vectorised MJX push-by-strike environment.
+"""The MJX push-by-strike environment: one environment, pure functions over pytrees.
 
-Pure functions over pytrees, as in MuJoCo Playground: :meth:`StrikeEnv.reset` maps keys [N, 2] to a
-batched :class:`State`, :meth:`StrikeEnv.step` maps a state and int32 actions [N] to the next state.
-Underneath, :meth:`StrikeEnv.reset_one` and :meth:`StrikeEnv.step_one` act on one environment and
-are jit/vmap-clean. One strike is one step; its physics substeps (stroke, then settle) run in a
+As in MuJoCo Playground, :class:`StrikeTask` acts on a single environment: ``reset(key)`` gives a
+:class:`State`, ``step(state, action)`` the state one strike later; both are jit/vmap-clean.
+Batching and the reset of finished environments are wrappers (``envs.wrappers``);
+:class:`StrikeEnv` is the task under both, the batched environment that training and
+``rollout`` use. One strike is one step; its physics substeps (stroke, then settle) run in a
 ``lax.scan`` of fixed length, so a batch stays in lock-step.
 
 The tip is placed at the pre-strike point before the stroke and lifted home after it without
 simulating those moves: in the arm they pass above every object (see ``strike.transfer_path``).
-Finished environments reset inside the batch; ``State.final_obs`` keeps the true next observation
-of the step that finished them.
 """
 
 from __future__ import annotations
@@ -20,14 +19,17 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 from flax import struct
-from mjx_strike.sim.mjx_backend import mjx
 
-from mjx_strike.core import heightmap
 from mjx_strike.core import strike as strike_lib
-from mjx_strike.scene.schema import OBSTACLE_SIZE_RANGES, TABLE_HALF_EXTENT, TARGET_SIZE_RANGES
+from mjx_strike.core.poses import free_joint_qpos, planar_poses
+from mjx_strike.core.rules import strike_outcome
+from mjx_strike.core.shapes import SHAPE_NAMES, TABLE_HALF_EXTENT, ShapeKind, bounding_radius
+from mjx_strike.core.tasks import GLOBAL, LOWLEVEL, TASKS
+from mjx_strike.envs import observation
+from mjx_strike.envs.wrappers import AutoReset, Batched
+from mjx_strike.scene.schema import OBSTACLE_SIZE_RANGES, TARGET_SIZE_RANGES
 from mjx_strike.sim import model as model_lib
-
-TASKS = ("lowlevel", "global")
+from mjx_strike.sim.mjx_backend import mjx
 
 
 @dataclasses.dataclass(frozen=True)
@@ -40,7 +42,7 @@ class EnvConfig:
     ``collision_penalty_scale`` (a penalty: subtracted).
     """
 
-    task: str = "lowlevel"
+    task: str = LOWLEVEL
     goal_threshold: float = 0.05
     max_strikes: int = 15
     distance_reward_scale: float = 100.0
@@ -55,7 +57,6 @@ class EnvConfig:
     # Targets start this far inside the table edge so a first strike cannot push them off.
     start_margin: float = 0.05
     render_heightmap: bool = True
-    heightmap_resolution: int = 224
     strike: strike_lib.StrikeConfig = strike_lib.StrikeConfig()
 
     def validate(self) -> None:
@@ -96,58 +97,13 @@ class State:
     info: dict
 
 
-def yaw_of_quaternion(quat):
-    w, x, y, z = quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3]
-    return jnp.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-
-
-def quaternion_of_yaw(yaw):
-    half = yaw / 2
-    zero = jnp.zeros_like(half)
-    return jnp.stack([jnp.cos(half), zero, zero, jnp.sin(half)], -1)
-
-
-def free_joint_qpos(pose, height):
-    """The 7 qpos of a free body resting flat on the table at ``pose`` (x, y, yaw)."""
-    return jnp.concatenate(
-        [jnp.asarray(pose[:2]), jnp.reshape(height / 2, (1,)), quaternion_of_yaw(pose[2])]
-    )
-
-
-def strike_outcome(config: EnvConfig, target_before, target_after, target_z, obstacles_before, obstacles_after, goal):
-    """What one strike earned, shared by the MJX environment and its plain-MuJoCo twin.
-
-    Poses are (x, y, yaw); ``target_z`` is the target centre's height after the strike.
-    Returns a dict of reward, success, out_of_bounds, goal_distance and obstacle_displacement
-    (summed over obstacles).
-    """
-    distance_before = jnp.linalg.norm(target_before[:2] - goal[:2])
-    distance = jnp.linalg.norm(target_after[:2] - goal[:2])
-    fell = target_z < 0.0  # its centre below the table top: it left the table
-    out_of_bounds = jnp.any(jnp.abs(target_after[:2]) > TABLE_HALF_EXTENT) | fell
-    success = (distance < config.goal_threshold) & ~out_of_bounds
-    displacement = jnp.sum(jnp.linalg.norm(obstacles_after[:, :2] - obstacles_before[:, :2], axis=-1))
-    reward = config.distance_reward_scale * (distance_before - distance)
-    reward += jnp.where(success, config.goal_reward, 0.0)
-    reward -= jnp.where(out_of_bounds, config.out_of_bounds_penalty, 0.0)
-    if config.task == "global":
-        reward -= config.collision_penalty_scale * displacement
-    return {
-        "reward": reward,
-        "success": success,
-        "out_of_bounds": out_of_bounds,
-        "goal_distance": distance,
-        "obstacle_displacement": displacement,
-    }
-
-
-class StrikeEnv:
-    """Batched push-by-strike environment on MJX; see the module docstring."""
+class StrikeTask:
+    """One push-by-strike environment on MJX; see the module docstring."""
 
     def __init__(self, config: EnvConfig = EnvConfig()):
         config.validate()
         self.config = config
-        self.with_obstacles = config.task == "global"
+        self.with_obstacles = config.task == GLOBAL
         self.mj_model = model_lib.tip_model(with_obstacles=self.with_obstacles)
         self.index = model_lib.ModelIndex.of(self.mj_model)
         self.mjx_model = mjx.put_model(self.mj_model)
@@ -159,13 +115,6 @@ class StrikeEnv:
         self.num_obstacles = self.index.num_obstacles
         self.num_actions = strike_lib.NUM_ACTIONS
         self._velocity_lead = model_lib.TIP_KV / model_lib.TIP_KP
-
-    # ----------------------------------------------------------------------------- batched API
-    def reset(self, keys) -> State:
-        return jax.vmap(self.reset_one)(keys)
-
-    def step(self, state: State, actions) -> State:
-        return jax.vmap(self.step_one)(state, actions)
 
     # ------------------------------------------------------------------------------ sampling
     def sample_params(self, key) -> model_lib.ObjectParams:
@@ -181,33 +130,28 @@ class StrikeEnv:
             ]
         )
         m = self.num_obstacles
-        shape = jax.random.randint(keys[3], (m,), 0, 3)  # cube, cuboid, cylinder
+        shape = jax.random.randint(keys[3], (m,), 0, len(SHAPE_NAMES))
         box = OBSTACLE_SIZE_RANGES["cuboid"]
         cyl = OBSTACLE_SIZE_RANGES["cylinder"]
         u = jax.random.uniform(keys[4], (m, 3))
         box_ranges = jnp.asarray(list(box.values()))
         box_size = box_ranges[:, 0] + u * (box_ranges[:, 1] - box_ranges[:, 0])
-        box_size = jnp.where((shape == 0)[:, None], box_size.at[:, 1].set(box_size[:, 0]), box_size)
+        is_cube = shape == SHAPE_NAMES.index("cube")
+        box_size = jnp.where(is_cube[:, None], box_size.at[:, 1].set(box_size[:, 0]), box_size)
         radius = cyl["radius"][0] + u[:, 0] * (cyl["radius"][1] - cyl["radius"][0])
         cyl_height = cyl["height"][0] + u[:, 2] * (cyl["height"][1] - cyl["height"][0])
         cyl_size = jnp.stack([radius, radius, cyl_height], -1)
-        is_cylinder = shape == 2
+        is_cylinder = shape == SHAPE_NAMES.index("cylinder")
         uniform = lambda k, r, n=(): jax.random.uniform(k, n, minval=r[0], maxval=r[1])
         return model_lib.ObjectParams(
             target_size=target_size,
             target_mass=uniform(keys[5], cfg.target_mass_range),
-            obstacle_kind=jnp.where(is_cylinder, model_lib.KIND_CYLINDER, model_lib.KIND_BOX),
+            obstacle_kind=jnp.where(is_cylinder, ShapeKind.CYLINDER, ShapeKind.BOX),
             obstacle_size=jnp.where(is_cylinder[:, None], cyl_size, box_size),
             obstacle_mass=uniform(keys[6], cfg.obstacle_mass_range, (m,)),
             obstacle_present=jnp.ones((m,), bool),
             friction=uniform(keys[7], cfg.friction_range),
         )
-
-    def _bounding_radii(self, params):
-        target = jnp.linalg.norm(params.target_size[:2]) / 2
-        box = jnp.linalg.norm(params.obstacle_size[:, :2], axis=-1) / 2
-        obstacles = jnp.where(params.obstacle_kind == model_lib.KIND_BOX, box, params.obstacle_size[:, 0])
-        return target, obstacles
 
     def sample_layout(self, key, params):
         """Target pose [3], obstacle poses [M, 3] and goal [3], with no two footprints overlapping.
@@ -216,14 +160,15 @@ class StrikeEnv:
         first valid one, so that sampling has a fixed cost inside jit.
         """
         cfg = self.config
-        target_r, obstacle_r = self._bounding_radii(params)
+        target_r = bounding_radius(ShapeKind.BOX, params.target_size)
+        obstacle_r = bounding_radius(params.obstacle_kind, params.obstacle_size)
         tries = 32
         keys = jax.random.split(key, 6)
         limit = TABLE_HALF_EXTENT
         target_lim = limit - cfg.start_margin - target_r
         target_xy = jax.random.uniform(keys[0], (tries, 2), minval=-target_lim, maxval=target_lim)
         yaws = jax.random.uniform(keys[1], (tries, 2 + self.num_obstacles), minval=-jnp.pi, maxval=jnp.pi)
-        if cfg.task == "lowlevel":
+        if cfg.task == LOWLEVEL:
             offset = jax.random.uniform(
                 keys[2], (tries, 2), minval=-cfg.lowlevel_goal_range, maxval=cfg.lowlevel_goal_range
             )
@@ -285,7 +230,7 @@ class StrikeEnv:
         idx = self.index
 
         def pose(adr):
-            return jnp.concatenate([data.qpos[adr : adr + 2], yaw_of_quaternion(data.qpos[adr + 3 : adr + 7])[None]])
+            return planar_poses(data.qpos[adr : adr + 7])
 
         target = pose(idx.target_qpos)
         obstacles = jnp.stack([pose(a) for a in idx.obstacle_qpos]) if idx.obstacle_qpos else jnp.zeros((0, 3))
@@ -306,7 +251,7 @@ class StrikeEnv:
         blocked = jnp.any(
             strike_lib.tip_start_blocked(
                 pre_strike,
-                params.obstacle_kind == model_lib.KIND_CYLINDER,
+                params.obstacle_kind,
                 obstacles,
                 params.obstacle_size,
                 params.obstacle_present,
@@ -347,38 +292,15 @@ class StrikeEnv:
     # ------------------------------------------------------------------------ observations
     def observe(self, data, params, goal):
         target, obstacles = self.object_poses(data)
-        vector = jnp.concatenate([target, goal])
-        if self.config.task == "lowlevel":
-            return vector
-        kinds, poses, sizes = self.scene_geometry(target, obstacles, params)
-        obs = {"vector": vector, "object_kinds": kinds, "object_poses": poses, "object_sizes": sizes}
-        if self.config.render_heightmap:
-            obs["heightmap"] = self.heightmap(kinds, poses, sizes)
-        return obs
-
-    def scene_geometry(self, target, obstacles, params):
-        """What the height map is rendered from: kinds [K], poses [K, 3], sizes [K, 3]."""
-        kinds = jnp.concatenate(
-            [
-                jnp.asarray([heightmap.SHAPE_BOX]),
-                jnp.where(
-                    params.obstacle_kind == model_lib.KIND_BOX, heightmap.SHAPE_BOX, heightmap.SHAPE_CYLINDER
-                ),
-            ]
-        ).astype(jnp.int32)
-        poses = jnp.concatenate([target[None], obstacles])
-        sizes = jnp.concatenate([params.target_size[None], params.obstacle_size])
-        return kinds, poses, sizes
-
-    def heightmap(self, kinds, poses, sizes):
-        valid = jnp.ones(kinds.shape, bool)
-        hmap = heightmap.render_heightmap(
-            kinds, poses, sizes, valid, resolution=self.config.heightmap_resolution, half_extent=TABLE_HALF_EXTENT
+        return observation.observe(
+            self.config.task, self.config.render_heightmap, target, obstacles, goal,
+            params.target_size, params.obstacle_kind, params.obstacle_size,
         )
-        return hmap[..., None]
+
+    heightmap = staticmethod(observation.heightmap)
 
     # ----------------------------------------------------------------------- reset and step
-    def reset_one(self, key) -> State:
+    def reset(self, key) -> State:
         key, params_key, layout_key = jax.random.split(key, 3)
         params = self.sample_params(params_key)
         target, obstacles, goal = self.sample_layout(layout_key, params)
@@ -416,7 +338,11 @@ class StrikeEnv:
             },
         )
 
-    def step_one(self, state: State, action) -> State:
+    def step(self, state: State, action) -> State:
+        """One strike. A finished episode is not reset here (``wrappers.AutoReset`` does that);
+        ``terminal`` marks goal reached or out of bounds, ``truncated`` the strike limit;
+        where physics went non-finite the step is marked invalid and done.
+        """
         cfg = self.config
         action = jnp.asarray(action, jnp.int32)
         before_target, before_obstacles = self.object_poses(state.data)
@@ -443,7 +369,7 @@ class StrikeEnv:
         final_obs = jax.tree.map(lambda x: jnp.where(finite, x, jnp.zeros_like(x)), final_obs)
         episode_return = state.info["episode_return"] + reward
 
-        stepped = state.replace(
+        return state.replace(
             data=data,
             obs=final_obs,
             final_obs=final_obs,
@@ -470,25 +396,12 @@ class StrikeEnv:
                 "nonfinite_count": state.info["nonfinite_count"] + (~finite).astype(jnp.int32),
             },
         )
-        return self._auto_reset(stepped)
 
-    def _auto_reset(self, state: State) -> State:
-        """Replace finished environments by fresh ones, keeping the step's outputs."""
-        key, reset_key = jax.random.split(state.info["key"])
-        fresh = self.reset_one(reset_key)
 
-        def pick(new, old):
-            return jnp.where(state.done, new, old)
+class StrikeEnv(Batched):
+    """The batched, auto-resetting environment: ``reset(keys [N, 2])`` and
+    ``step(state, actions [N])`` over :class:`StrikeTask`; its attributes (``config``,
+    ``num_actions``, ``place``...) are the task's."""
 
-        return state.replace(
-            data=jax.tree.map(pick, fresh.data, state.data),
-            params=jax.tree.map(pick, fresh.params, state.params),
-            goal=pick(fresh.goal, state.goal),
-            obs=jax.tree.map(pick, fresh.obs, state.obs),
-            info={
-                **state.info,
-                "key": key,
-                "strikes": pick(fresh.info["strikes"], state.info["strikes"]),
-                "episode_return": pick(fresh.info["episode_return"], state.info["episode_return"]),
-            },
-        )
+    def __init__(self, config: EnvConfig = EnvConfig()):
+        super().__init__(AutoReset(StrikeTask(config)))

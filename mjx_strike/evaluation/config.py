@@ -6,6 +6,7 @@ import dataclasses
 from collections.abc import Callable
 from typing import Any
 
+from mjx_strike.core.tasks import GLOBAL, LOWLEVEL
 from mjx_strike.envs.mujoco_twin import ObjectDefaults
 from mjx_strike.envs.strike_env import EnvConfig
 from mjx_strike.scene.replicas import Perturbation
@@ -13,7 +14,7 @@ from mjx_strike.scene.replicas import Perturbation
 FRAMEWORKS = ("astar_lowlevel", "global_rl")
 FRAMEWORK_LABELS = {"astar_lowlevel": "A* + low-level RL", "global_rl": "Global RL"}
 # What each framework's policy is: the agent whose checkpoint it loads.
-FRAMEWORK_AGENTS = {"astar_lowlevel": "lowlevel", "global_rl": "global"}
+FRAMEWORK_AGENTS = {"astar_lowlevel": LOWLEVEL, "global_rl": GLOBAL}
 Policy = Callable[[Any], int]
 FrameHook = Callable[[Any, Any], None]
 

@@ -28,11 +28,12 @@ import mujoco
 import numpy as np
 from flax import struct
 
+from mjx_strike.core.shapes import ShapeKind
+
 MODEL_PATH = resources.files("mjx_strike.sim") / "ur5_table.xml"
 
 NUM_OBSTACLE_SLOTS = 2
 OBSTACLE_BODIES = tuple(f"obstacle{i}" for i in range(NUM_OBSTACLE_SLOTS))
-KIND_BOX, KIND_CYLINDER = 0, 1
 PARK_HEIGHT = 2.0
 
 
@@ -198,15 +199,14 @@ def _has_joint(model, name) -> bool:
 class ObjectParams:
     """Physical parameters of one environment's objects (a pytree; batch with a leading axis).
 
-    Sizes are full extents: target [length, breadth, height]; obstacles [length, breadth, height]
-    for boxes and [radius, radius, height] for cylinders. ``obstacle_present`` False removes an
+    Kinds and sizes as in ``core.shapes`` (the target is a box). ``obstacle_present`` False removes an
     obstacle from the table (it is parked with its geoms). Friction is the sliding friction used
     between every pair of objects and between objects and the table.
     """
 
     target_size: jax.Array  # [3]
     target_mass: jax.Array  # []
-    obstacle_kind: jax.Array  # [M] int32: KIND_BOX or KIND_CYLINDER
+    obstacle_kind: jax.Array  # [M] int32 ShapeKind
     obstacle_size: jax.Array  # [M, 3]
     obstacle_mass: jax.Array  # [M]
     obstacle_present: jax.Array  # [M] bool
@@ -230,7 +230,7 @@ def cylinder_inertia(mass, radius, height):
 def _object_geometry(params: ObjectParams, xp):
     """Per-geom sizes, positions and per-body inertia derived from the parameters."""
     half_target = params.target_size / 2
-    is_box = params.obstacle_kind == KIND_BOX
+    is_box = params.obstacle_kind == ShapeKind.BOX
     half_box = params.obstacle_size / 2
     radius, height = params.obstacle_size[..., 0], params.obstacle_size[..., 2]
     slots = xp.arange(params.obstacle_kind.shape[-1])
