@@ -171,11 +171,11 @@ def choose_gl_backend() -> tuple[str | None, list[str]]:
 
 def load_scenes(args):
     from mjx_strike import evaluation
-    from mjx_strike.scene import schema as scene_lib
+    from mjx_strike.scene import io as scene_io
 
     if args.scene_file is not None:
         try:
-            scenes = scene_lib.load_scenes(args.scene_file)
+            scenes = scene_io.load_scenes(args.scene_file)
         except OSError as error:
             raise BadInput(
                 f"scene file {args.scene_file}: cannot be read: {error.strerror or error}"
@@ -188,7 +188,7 @@ def load_scenes(args):
             raise BadInput(f"--random needs at least 1 scene, got {args.random}")
         return evaluation.make_scenes(args.random, args.seed)
     count = 12 if args.scenes is None else args.scenes
-    shipped = scene_lib.load_scenes(evaluation.SCENES_PATH)
+    shipped = scene_io.load_scenes(evaluation.SCENES_PATH)
     if not 1 <= count <= len(shipped):
         name = evaluation.SCENES_PATH.name
         raise BadInput(f"--scenes must be between 1 and {len(shipped)} (the scenes in {name}), got {count}")
@@ -305,7 +305,7 @@ def check_outputs(paths) -> None:
 def run_identity(scenes, config, chosen, args) -> dict:
     """What an episode log must match to be resumed: scenes, settings, replicas and policies
     (each checkpoint by its content)."""
-    from mjx_strike.scene.schema import scenes_to_json
+    from mjx_strike.scene.io import scenes_to_json
 
     policies = {}
     for framework in chosen:
@@ -339,7 +339,7 @@ def finish(evaluation, args, results, scenes, recorders, partial=False) -> list[
         for recorder, path in zip(recorders.values(), paths[2:]):
             written.append(recorder.save(path))
     if args.save_scenes is not None:
-        from mjx_strike.scene.schema import save_scenes
+        from mjx_strike.scene.io import save_scenes
 
         save_scenes(args.save_scenes, scenes)
         written.append(args.save_scenes)

@@ -20,7 +20,7 @@ from mjx_strike import evaluate as evaluate_cli
 from mjx_strike import evaluation
 from mjx_strike.agent import checkpoint, networks
 from mjx_strike.evaluation import episodes, metrics, policies, video
-from mjx_strike.scene.schema import load_scenes
+from mjx_strike.scene.io import load_scenes
 
 REPO = Path(__file__).resolve().parent.parent
 

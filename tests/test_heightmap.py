@@ -13,12 +13,10 @@ import numpy as np
 import pytest
 
 from mjx_strike.core.heightmap import (
+    HEIGHTMAP_RESOLUTION,
     SHAPE_BOX,
     SHAPE_CYLINDER,
-    as_network_input,
-    pixel_centers,
     render_heightmap,
-    world_to_pixel,
 )
 
 RES = 20
@@ -200,18 +198,7 @@ def test_vmap_over_a_batch_equals_single_calls(render, render_batch):
         np.testing.assert_array_equal(maps[b], reference_heightmap(*single))
 
 
-def test_pixel_centers_and_world_to_pixel_agree_with_the_convention():
-    centers = np.asarray(pixel_centers(RES, HALF))
-    assert centers.shape == (RES, RES, 2) and centers.dtype == np.float32
-    np.testing.assert_allclose(centers[0, 0], [-HALF + PIXEL / 2, HALF - PIXEL / 2], atol=1e-7)
-    np.testing.assert_allclose(centers[-1, -1], [HALF - PIXEL / 2, -HALF + PIXEL / 2], atol=1e-7)
-    rows, cols = np.meshgrid(np.arange(RES), np.arange(RES), indexing="ij")
-    np.testing.assert_array_equal(np.asarray(world_to_pixel(centers, RES, HALF)), np.stack([rows, cols], -1))
-    np.testing.assert_array_equal(np.asarray(world_to_pixel([0.31, -0.31], RES, HALF)), [RES + 2, RES + 2])
-
-
 def test_default_resolution_gives_a_network_ready_map():
     hmap = jax.jit(render_heightmap)(*scene_arrays([box(0.0, 0.0, 0.2, 0.1, 0.1, 0.04)]))
-    assert hmap.shape == (224, 224) and hmap.dtype == np.float32
-    assert as_network_input(hmap).shape == (224, 224, 1)
+    assert hmap.shape == (HEIGHTMAP_RESOLUTION, HEIGHTMAP_RESOLUTION) and hmap.dtype == np.float32
     assert float(hmap.max()) == pytest.approx(0.04)

@@ -3,18 +3,19 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
-from mjx_strike.sim.mjx_backend import mjx
 from mujoco.mjx._src import collision_driver
 
+from mjx_strike.core.shapes import ShapeKind
 from mjx_strike.sim import model as model_lib
-from mjx_strike.sim.model import KIND_BOX, KIND_CYLINDER, ObjectParams
+from mjx_strike.sim.mjx_backend import mjx
+from mjx_strike.sim.model import ObjectParams
 
 
 def params():
     return ObjectParams(
         target_size=jnp.array([0.11, 0.09, 0.035]),
         target_mass=jnp.array(0.3),
-        obstacle_kind=jnp.array([KIND_CYLINDER, KIND_BOX]),
+        obstacle_kind=jnp.array([ShapeKind.CYLINDER, ShapeKind.BOX]),
         obstacle_size=jnp.array([[0.04, 0.04, 0.06], [0.05, 0.03, 0.07]]),
         obstacle_mass=jnp.array([0.15, 0.08]),
         obstacle_present=jnp.array([True, True]),

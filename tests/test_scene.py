@@ -7,25 +7,17 @@ import os
 import numpy as np
 import pytest
 
+from mjx_strike.evaluation.scene_sets import make_scenes
+from mjx_strike.scene.io import load_scenes, save_scenes, scenes_from_json, scenes_to_json
 from mjx_strike.scene.schema import (
-    OBSTACLE_SHAPES,
     OBSTACLE_SIZE_RANGES,
-    SHAPE_IDS,
     TABLE_HALF_EXTENT,
-    TARGET_SIZE_RANGES,
     BoxFootprint,
     CircleFootprint,
-    Obstacle,
     SceneError,
     box_corners,
     footprint_polygon,
     footprints_overlap,
-    load_scenes,
-    max_boundary_distance,
-    sample_scene,
-    save_scenes,
-    scenes_from_json,
-    scenes_to_json,
     validate_scene,
 )
 
@@ -40,7 +32,6 @@ BASE_SCENE = {
     ],
     "friction": 1.1,
     "target_mass": 0.2,
-    "seed": 7,
 }
 
 
@@ -67,12 +58,11 @@ def test_dict_round_trip_is_exact():
     assert scene.target_size == (0.10, 0.09, 0.03)
     assert all(isinstance(value, float) for value in scene.goal)
     assert scene.obstacles[0].mass == 0.1 and scene.obstacles[1].mass is None
-    assert scene.seed == 7
 
 
 def test_file_round_trip_is_exact(tmp_path):
-    sampled = [sample_scene(np.random.default_rng(seed), f"r{seed:02d}") for seed in range(10)]
-    with_options = dataclasses.replace(sampled[0], name="opts", friction=0.7, target_mass=0.15, seed=3)
+    sampled = make_scenes(10, seed=0)
+    with_options = dataclasses.replace(sampled[0], name="opts", friction=0.7, target_mass=0.15)
     scenes = scenes_from_json(base_file()) + sampled + [with_options]
     path = tmp_path / "scenes.json"
     save_scenes(path, scenes)
@@ -149,8 +139,7 @@ INVALID_CASES = [
     (set_at((*S, "obstacles", 0, "pose"), [0.0, "a", 0.0]), "scene 's01': obstacles[0].pose: y: expected a number"),
     (set_at((*S, "obstacles", 0, "pose"), [0.0, True, 0.0]), "scene 's01': obstacles[0].pose: y: expected a number"),
     (set_at((*S, "obstacles", 1, "size"), [0.025, 0.04, 0.04]), "scene 's01': obstacles[1].size: expected 2 numbers"),
-    (set_at((*S, "seed"), 1.5), "scene 's01': seed: expected an integer"),
-    (set_at((*S, "seed"), True), "scene 's01': seed: expected an integer"),
+    (set_at((*S, "seed"), 7), "scene 's01': seed: unknown field"),
     (set_at((*S, "friction"), "high"), "scene 's01': friction: expected a number"),
     # non-finite numbers
     (set_at((*S, "goal"), [float("nan"), 0.0, 0.0]), "scene 's01': goal: x: nan is not finite"),
@@ -231,54 +220,6 @@ def test_validate_scene_alone_checks_dataclasses():
         validate_scene(BASE_SCENE)
 
 
-# ----------------------------------------------------------------------------- sampling
-
-
-@pytest.fixture(scope="module")
-def sampled_scenes():
-    return [sample_scene(np.random.default_rng(seed), f"r{seed:03d}") for seed in range(200)]
-
-
-def test_sampled_scenes_are_valid_and_cover_the_ranges(sampled_scenes):
-    for scene in sampled_scenes:
-        validate_scene(scene)
-        assert len(scene.obstacles) == 2
-    scenes_from_json(scenes_to_json(sampled_scenes))
-    shapes = [obstacle.shape for scene in sampled_scenes for obstacle in scene.obstacles]
-    assert set(shapes) == set(OBSTACLE_SHAPES)
-    for shape in OBSTACLE_SHAPES:
-        assert shapes.count(shape) > len(shapes) / 6
-    lengths = np.array([scene.target_size[0] for scene in sampled_scenes])
-    low, high = TARGET_SIZE_RANGES["length"]
-    assert lengths.min() < low + 0.005 and lengths.max() > high - 0.005
-    goal_x = np.array([scene.goal[0] for scene in sampled_scenes])
-    assert goal_x.min() < -0.15 and goal_x.max() > 0.15
-
-
-def test_same_seed_gives_same_scene(sampled_scenes):
-    assert sample_scene(np.random.default_rng(17), "r017") == sampled_scenes[17]
-    assert len({scene.target_pose for scene in sampled_scenes}) == len(sampled_scenes)
-
-
-def test_sampling_options():
-    rng = np.random.default_rng(0)
-    for count in (0, 1, 4):
-        assert len(sample_scene(rng, "n", num_obstacles=count).obstacles) == count
-    for _ in range(20):
-        scene = sample_scene(rng, "near", goal_distance_range=(0.05, 0.15))
-        distance = math.dist(scene.target_pose[:2], scene.goal[:2])
-        assert 0.05 - 1e-12 <= distance <= 0.15 + 1e-12
-
-
-def test_impossible_sampling_request_is_a_clear_error():
-    with pytest.raises(SceneError, match="no valid scene with 60 obstacles"):
-        sample_scene(np.random.default_rng(0), "crowded", num_obstacles=60, max_attempts=2)
-    with pytest.raises(SceneError, match="goal distance"):
-        sample_scene(np.random.default_rng(0), "far", goal_distance_range=(2.0, 3.0), max_attempts=2)
-    with pytest.raises(SceneError, match="goal_distance_range"):
-        sample_scene(np.random.default_rng(0), "bad", goal_distance_range=(0.2, 0.1))
-
-
 # ----------------------------------------------------------------------------- geometry
 
 
@@ -287,14 +228,6 @@ def test_box_corners_and_footprints():
     np.testing.assert_allclose(corners, [[0.08, -0.06], [0.08, -0.14], [0.12, -0.14], [0.12, -0.06]], atol=1e-12)
     assert isinstance(footprint_polygon("cube", (0.05, 0.05, 0.04), (0, 0, 0)), BoxFootprint)
     assert isinstance(footprint_polygon("cylinder", (0.025, 0.04), (0, 0, 0)), CircleFootprint)
-    assert max_boundary_distance("cuboid", (0.06, 0.08, 0.03)) == pytest.approx(0.05)
-    assert max_boundary_distance("cylinder", (0.025, 0.04)) == 0.025
-    cube = Obstacle("cube", (0.05, 0.05, 0.04), (0.0, 0.0, 0.3))
-    cylinder = Obstacle("cylinder", (0.025, 0.04), (0.1, 0.0, 0.0))
-    assert cube.is_box and not cylinder.is_box
-    assert cube.half_extents_xy == (0.025, 0.025) and cylinder.half_extents_xy == (0.025, 0.025)
-    assert (cube.shape_id, cylinder.shape_id) == (SHAPE_IDS["cube"], SHAPE_IDS["cylinder"])
-    assert cylinder.height == 0.04
     with pytest.raises(SceneError, match="unknown shape"):
         footprint_polygon("sphere", (0.02,), (0, 0, 0))
 
@@ -347,7 +280,6 @@ def test_size_range_constants():
     assert OBSTACLE_SIZE_RANGES["cylinder"] == {"radius": (0.015, 0.05), "height": (0.02, 0.08)}
     box = {"length": (0.03, 0.12), "breadth": (0.03, 0.12), "height": (0.02, 0.08)}
     assert OBSTACLE_SIZE_RANGES["cube"] == OBSTACLE_SIZE_RANGES["cuboid"] == box
-    assert SHAPE_IDS == {"cube": 0, "cuboid": 1, "cylinder": 2}
 
 
 # ----------------------------------------------------------------------------- atomic save

@@ -8,7 +8,7 @@ import pytest
 
 from mjx_strike import evaluation
 from mjx_strike.evaluation.policies import load_policy
-from mjx_strike.scene.schema import load_scenes
+from mjx_strike.scene.io import load_scenes
 
 ROOT = Path(__file__).resolve().parent.parent
 LOWLEVEL = ROOT / "checkpoints" / "lowlevel.msgpack"

@@ -9,8 +9,9 @@ cylinder gives its radius where a box gives its full length and breadth:
 - box (the target, a scene's "cube" and "cuboid"): (length, breadth, height);
 - cylinder: (radius, radius, height).
 
-Scenes, the simulation models, the height maps and both environments read sizes this way; only
-the scene file writes a cylinder as [radius, height].
+The simulation models, the height maps, the strike rules and both environments read sizes this
+way. A scene (its file and its ``Obstacle``) writes a cylinder as [radius, height]; the twin's
+``scene_to_params`` is where that becomes [radius, radius, height].
 """
 
 from __future__ import annotations

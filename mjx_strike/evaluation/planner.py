@@ -5,18 +5,18 @@ from __future__ import annotations
 
 import numpy as np
 
+from mjx_strike.core.shapes import KIND_OF_SHAPE, TABLE_HALF_EXTENT, ShapeKind, bounding_radius
 from mjx_strike.evaluation import astar
 from mjx_strike.evaluation.config import EvaluationConfig
-from mjx_strike.scene import schema as scene_lib
-from mjx_strike.scene.schema import TABLE_HALF_EXTENT, TARGET_SHAPE, Scene
+from mjx_strike.scene.schema import Scene
 
 
 def collision_model(scene: Scene, clearance: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Obstacle centroids [M, 2] and collision radii [M] (the paper's R_c, ``astar.collision_radius``) of a scene, each
     radius widened by ``clearance``."""
-    target_reach = scene_lib.max_boundary_distance(TARGET_SHAPE, scene.target_size)
+    target_reach = float(bounding_radius(ShapeKind.BOX, scene.target_size))
     centers = np.array([obstacle.pose[:2] for obstacle in scene.obstacles]).reshape(-1, 2)
-    reaches = [scene_lib.max_boundary_distance(o.shape, o.size) for o in scene.obstacles]
+    reaches = [float(bounding_radius(KIND_OF_SHAPE[o.shape], o.size)) for o in scene.obstacles]
     return centers, astar.collision_radius(np.asarray(reaches, float), target_reach) + clearance
 
 

@@ -17,8 +17,8 @@ from mjx_strike.evaluation import metrics
 from mjx_strike.evaluation.config import FRAMEWORKS, EvaluationConfig, FrameHook, Policy
 from mjx_strike.evaluation.episodes import RUNNERS
 from mjx_strike.evaluation.scene_sets import check_scenes
+from mjx_strike.scene import io as scene_io
 from mjx_strike.scene import replicas as replica_lib
-from mjx_strike.scene import schema as scene_lib
 from mjx_strike.scene.schema import Scene
 
 
@@ -192,7 +192,7 @@ def _results(scenes, policies, records, config, replicas, processes, began, part
     return {
         "frameworks": frameworks,
         "partial": partial,
-        "scenes": scene_lib.scenes_to_json(scenes)["scenes"],
+        "scenes": scene_io.scenes_to_json(scenes)["scenes"],
         "settings": _jsonable(dataclasses.asdict(config)),
         "num_replicas": replicas,
         "processes": processes,

@@ -6,6 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from mjx_strike.core.shapes import ShapeKind
 from mjx_strike.envs.mujoco_twin import MujocoStrikeEnv, ObjectDefaults, scene_to_params
 from mjx_strike.envs.strike_env import EnvConfig
 from mjx_strike.scene.schema import Obstacle, Scene, SceneError
@@ -31,7 +32,7 @@ def test_scene_to_params_fills_defaults_and_kinds(blocked_scene):
     params, target, obstacles = scene_to_params(CLUTTERED)
     np.testing.assert_allclose(params.target_size, CLUTTERED.target_size)
     assert float(params.friction) == 0.8 and float(params.target_mass) == 0.3
-    np.testing.assert_array_equal(params.obstacle_kind, [model_lib.KIND_BOX, model_lib.KIND_CYLINDER])
+    np.testing.assert_array_equal(params.obstacle_kind, [ShapeKind.BOX, ShapeKind.CYLINDER])
     np.testing.assert_allclose(params.obstacle_size, [[0.10, 0.03, 0.04], [0.03, 0.03, 0.05]])
     np.testing.assert_allclose(params.obstacle_mass, [0.15, 0.1])
     np.testing.assert_array_equal(params.obstacle_present, [True, True])
