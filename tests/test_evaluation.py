@@ -374,7 +374,7 @@ BAD_SCENE_FILES = {
     ),
     "zero friction": (_mutated(lambda s: s.update(friction=0.0)), "friction: must be positive"),
     "target mass text": (_mutated(lambda s: s.update(target_mass="heavy")), "target_mass: expected a number"),
-    "fractional seed": (_mutated(lambda s: s.update(seed=1.5)), "seed: expected an integer"),
+    "seed (no longer a scene field)": (_mutated(lambda s: s.update(seed=1)), "seed: unknown field"),
     "duplicate names": ({"scenes": [VALID_SCENE, VALID_SCENE]}, "name: duplicate of scenes[0]"),
     "three obstacles": (
         _mutated(
