@@ -17,9 +17,9 @@ import sys
 import time
 
 import jax
-from mjx_strike.sim.mjx_backend import mjx
 
 from mjx_strike import EnvConfig, StrikeEnv, random_policy, rollout
+from mjx_strike.sim.mjx_backend import mjx
 
 jax.config.update("jax_default_matmul_precision", "highest")
 

@@ -101,7 +101,7 @@ def evaluation_config(args):
 
 def load_scenes(args):
     from mjx_strike.evaluation.scene_sets import make_scenes, shipped_scenes, with_physics
-    from mjx_strike.scene.schema import load_scenes as load_scene_file
+    from mjx_strike.scene.io import load_scenes as load_scene_file
 
     if args.scene_file is not None:
         try:

@@ -20,7 +20,7 @@ from mjx_strike import evaluate as evaluate_cli
 from mjx_strike import evaluation
 from mjx_strike.agent import checkpoint, networks
 from mjx_strike.evaluation import episodes, metrics, outputs, policies, video
-from mjx_strike.scene.schema import load_scenes
+from mjx_strike.scene.io import load_scenes
 from mjx_strike.sim import gl_backend
 
 REPO = Path(__file__).resolve().parent.parent
@@ -376,7 +376,7 @@ BAD_SCENE_FILES = {
     ),
     "zero friction": (_mutated(lambda s: s.update(friction=0.0)), "friction: must be positive"),
     "target mass text": (_mutated(lambda s: s.update(target_mass="heavy")), "target_mass: expected a number"),
-    "fractional seed": (_mutated(lambda s: s.update(seed=1.5)), "seed: expected an integer"),
+    "seed (no longer a scene field)": (_mutated(lambda s: s.update(seed=1)), "seed: unknown field"),
     "duplicate names": ({"scenes": [VALID_SCENE, VALID_SCENE]}, "name: duplicate of scenes[0]"),
     "three obstacles": (
         _mutated(

@@ -11,7 +11,6 @@ from flax import struct
 
 from mjx_strike.envs.strike_env import State, StrikeEnv
 
-
 # The fields of a Transition that a replay buffer stores and double DQN learns from.
 REPLAY_FIELDS = ("obs", "action", "reward", "next_obs", "terminal", "truncated", "valid")
 

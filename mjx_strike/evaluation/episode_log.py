@@ -32,7 +32,7 @@ def run_identity(scenes, config, replicas: int, policies: dict) -> dict:
     settings, the replica count and each framework's policy identity."""
     import dataclasses
 
-    from mjx_strike.scene.schema import scenes_to_json
+    from mjx_strike.scene.io import scenes_to_json
 
     return json.loads(json.dumps({
         "scenes": scenes_to_json(scenes)["scenes"],

@@ -4,7 +4,9 @@ This module imports nothing heavy, so that a command line can read it before cho
 OpenGL backend.
 """
 
+from mjx_strike.core.tasks import GLOBAL, LOWLEVEL
+
 FRAMEWORKS = ("astar_lowlevel", "global_rl")
 FRAMEWORK_LABELS = {"astar_lowlevel": "A* + low-level RL", "global_rl": "Global RL"}
 # What each framework's policy is: the agent whose checkpoint it loads.
-FRAMEWORK_AGENTS = {"astar_lowlevel": "lowlevel", "global_rl": "global"}
+FRAMEWORK_AGENTS = {"astar_lowlevel": LOWLEVEL, "global_rl": GLOBAL}

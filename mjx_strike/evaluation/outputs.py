@@ -74,7 +74,7 @@ def write_results(files: ResultFiles, results: dict, scenes, recorders=None, par
     writing the same results file leave one run's files. Returns the paths written."""
     from mjx_strike.evaluation.figures import draw_grid
     from mjx_strike.evaluation.report import write_json
-    from mjx_strike.scene.schema import save_scenes
+    from mjx_strike.scene.io import save_scenes
 
     with directory_lock(files.results.parent):
         write_json(files.results, results)

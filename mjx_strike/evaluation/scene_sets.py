@@ -17,6 +17,7 @@ from mjx_strike.envs.mujoco_twin import scene_to_params
 from mjx_strike.evaluation import astar
 from mjx_strike.evaluation.planner import plan_path, straight_path_blocked
 from mjx_strike.scene import schema as scene_lib
+from mjx_strike.scene.io import load_scenes
 from mjx_strike.scene.schema import Obstacle, Scene, SceneError
 
 SCENES_PATH = resources.files("mjx_strike.scene") / "paper12.json"
@@ -114,7 +115,7 @@ def check_scenes(scenes: Sequence[Scene]) -> None:
 
 def shipped_scenes(count: int = 12) -> list[Scene]:
     """The first ``count`` shipped scenes (``SCENES_PATH``)."""
-    shipped = scene_lib.load_scenes(SCENES_PATH)
+    shipped = load_scenes(SCENES_PATH)
     if not 1 <= count <= len(shipped):
         raise ValueError(
             f"--scenes must be between 1 and {len(shipped)} (the scenes in {SCENES_PATH.name}), got {count}"
