@@ -6,6 +6,7 @@ choose MuJoCo's OpenGL backend before MuJoCo is imported) does not import MuJoCo
 
 from mjx_strike.lazy import lazy_attributes
 
+# Name -> module; the same kind of table as in the other lazily loaded package (lazy.py).
 _EXPORTS = {
     "EnvConfig": "mjx_strike.envs.strike_env",
     "State": "mjx_strike.envs.strike_env",

@@ -125,20 +125,20 @@ def prepare(args, video_backend, tried):
     from mjx_strike.agent.checkpoint import CheckpointError
     from mjx_strike.evaluation import episode_log, policies
     from mjx_strike.evaluation.outputs import ResultFiles, check_outputs
-    from mjx_strike.evaluation.scene_sets import check_scenes
+    from mjx_strike.evaluation.scene_sets import check_model_fits
     from mjx_strike.evaluation.video import VideoRecorder
 
     config = evaluation_config(args)
-    scenes = load_scenes(args)
-    check_scenes(scenes)
+    scenes = load_scenes(args)  # validated as they are read or drawn
+    check_model_fits(scenes)
     checkpoints = {"astar_lowlevel": args.lowlevel_checkpoint, "global_rl": args.global_checkpoint}
     try:
         chosen, notes = policies.framework_policies(args.frameworks, checkpoints, args.policy == "scripted")
     except CheckpointError as error:
         flags = {"astar_lowlevel": "--lowlevel-checkpoint", "global_rl": "--global-checkpoint"}
         missing = [flags[f] for f in FRAMEWORKS if f in args.frameworks and not Path(checkpoints[f]).is_file()]
-        hint = f" (train one with train.py or pass {missing[0]}; --policy scripted runs A* without one)"
-        hint = hint if missing else ""
+        hint = "".join(f" (train one with train.py or pass {flag}; --policy scripted runs A* without one)"
+                       for flag in missing[:1])
         raise ValueError(f"checkpoint {error}{hint}") from error
     recorders = {}
     if args.video is not None:

@@ -72,6 +72,17 @@ class Checkpoint:
         return {name: jax.ShapeDtypeStruct(tuple(shape), np.dtype(dtype)) for name, shape, dtype, _ in self.leaves}
 
 
+def _check_header(where, content, kind: str, noun: str) -> None:
+    """CheckpointError naming ``where`` unless ``content`` is a dict of this ``kind`` and format."""
+    if not isinstance(content, dict) or content.get("kind") != kind:
+        found = content.get("kind") if isinstance(content, dict) else type(content).__name__
+        raise CheckpointError(f"{where}: not a {kind} {noun} (found {found!r})")
+    if content.get("format_version") != FORMAT_VERSION:
+        raise CheckpointError(
+            f"{where}: format version {content.get('format_version')!r}, this code reads version {FORMAT_VERSION}"
+        )
+
+
 def flatten_arrays(tree) -> dict[str, np.ndarray]:
     """{pytree path: numpy array} of every leaf of ``tree``."""
     leaves, _ = jax.tree_util.tree_flatten_with_path(jax.device_get(tree))
@@ -229,13 +240,7 @@ def read_checkpoint(directory) -> Checkpoint:
         raise
     except Exception as error:
         raise CheckpointError(f"{directory}: unreadable checkpoint ({type(error).__name__}: {error})") from None
-    if not isinstance(meta, dict) or meta.get("kind") != CHECKPOINT_KIND:
-        found = meta.get("kind") if isinstance(meta, dict) else type(meta).__name__
-        raise CheckpointError(f"{directory}: not a {CHECKPOINT_KIND} checkpoint (found {found!r})")
-    if meta.get("format_version") != FORMAT_VERSION:
-        raise CheckpointError(
-            f"{directory}: format version {meta.get('format_version')!r}, this code reads version {FORMAT_VERSION}"
-        )
+    _check_header(directory, meta, CHECKPOINT_KIND, "checkpoint")
     missing = [name for name in ("agent", "config", "leaves") if name not in meta]
     if missing:
         raise CheckpointError(f"{directory}: incomplete checkpoint, without {', '.join(missing)}")
@@ -342,13 +347,7 @@ def read_policy(path) -> dict:
         content = serialization.msgpack_restore(path.read_bytes())
     except Exception as error:
         raise CheckpointError(f"{path}: not a readable msgpack file ({type(error).__name__}: {error})") from None
-    if not isinstance(content, dict) or content.get("kind") != POLICY_KIND:
-        found = content.get("kind") if isinstance(content, dict) else type(content).__name__
-        raise CheckpointError(f"{path}: not a {POLICY_KIND} file (found {found!r})")
-    if content.get("format_version") != FORMAT_VERSION:
-        raise CheckpointError(
-            f"{path}: format version {content.get('format_version')!r}, this code reads version {FORMAT_VERSION}"
-        )
+    _check_header(path, content, POLICY_KIND, "file")
     missing = [name for name in POLICY_FIELDS if name not in content]
     if missing:
         raise CheckpointError(f"{path}: incomplete {POLICY_KIND} file, without {', '.join(missing)}")

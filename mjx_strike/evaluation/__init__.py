@@ -7,6 +7,7 @@ it on first use (so that ``mjx_strike.evaluation.frameworks`` can be read withou
 
 from mjx_strike.lazy import lazy_attributes
 
+# Name -> module; the same kind of table as in the other lazily loaded package (lazy.py).
 _EXPORTS = {
     "FRAMEWORKS": "mjx_strike.evaluation.frameworks",
     "FRAMEWORK_AGENTS": "mjx_strike.evaluation.frameworks",

@@ -24,14 +24,13 @@ class EvaluationConfig:
     stay ``planner_margin`` inside the table edge so that waypoints keep the target's centre off
     the rim.
 
-    The planner's cost departs from the paper's in two settings, both measured with the shipped
-    low-level striker (README, results): ``planner_clearance`` is added to every collision
-    radius, room for the striker's tracking error (on the shipped scenes the executed paths came
-    up to 2 cm closer to the obstacles than the planned ones, and a waypoint counts as reached
-    within 5 cm of it);
-    ``planner_collision_weight`` weighs the collision cost against path length, and at 10 the
-    planner leaves the collision radii wherever a detour exists instead of trading a centimetre
-    of penetration for a centimetre of path. The paper's planner is ``planner_clearance=0``,
+    The planner's cost departs from the paper's in two settings, chosen with the shipped low-level
+    striker (README, results): ``planner_clearance`` is added to every collision radius, room for
+    the striker's tracking error (a waypoint counts as reached within 5 cm of it, so executed
+    paths stray closer to the obstacles than planned ones); ``planner_collision_weight`` weighs
+    the collision cost against path length, and at 10 the planner leaves the collision radii
+    wherever a detour exists instead of trading a centimetre of penetration for a centimetre of
+    path. The paper's planner is ``planner_clearance=0``,
     ``planner_collision_weight=1`` (``evaluate.py --planner-clearance 0 --collision-weight 1``).
     ``executable_fallback``: a policy that ranks its strikes plays its best executable one
     (see ``_Episode.choose``). ``disturbance_threshold``: an episode in which an obstacle moved

@@ -110,6 +110,13 @@ def check_scenes(scenes: Sequence[Scene]) -> None:
     with more obstacles than the model has slots."""
     for scene in scenes:
         scene_lib.validate_scene(scene)
+    check_model_fits(scenes)
+
+
+def check_model_fits(scenes: Sequence[Scene]) -> None:
+    """Raise SceneError (naming the scene) for a valid scene with more obstacles than the model
+    has slots."""
+    for scene in scenes:
         scene_to_params(scene)
 
 

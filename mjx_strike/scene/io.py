@@ -135,8 +135,8 @@ def _scene_to_json(scene: Scene) -> dict[str, Any]:
 
 
 def scenes_to_json(scenes: Sequence[Scene]) -> dict[str, Any]:
-    """Validate the scenes (names unique) and return ``{"scenes": [...]}``."""
-    validate_scenes(scenes)
+    """``{"scenes": [...]}`` of scenes that are valid already (they were checked where they
+    entered the program; :func:`save_scenes` checks them again before a file is written)."""
     return {"scenes": [_scene_to_json(scene) for scene in scenes]}
 
 
@@ -174,6 +174,7 @@ def save_scenes(path: str | os.PathLike, scenes: Sequence[Scene]) -> None:
     """Validate, then write atomically: a temporary file beside ``path`` replaces it in one step,
     so readers never see a half-written file and an invalid list writes nothing."""
     path = Path(path)
+    validate_scenes(scenes)
     text = _format_scene_file(scenes_to_json(scenes))
     with atomic_path(path) as temporary:
         temporary.write_text(text, encoding="utf-8")
