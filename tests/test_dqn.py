@@ -7,6 +7,7 @@ import pytest
 
 from mjx_strike.agent.dqn import (
     DQNConfig,
+    compute_targets,
     create_train_state,
     double_dqn_targets,
     dqn_update,
@@ -217,3 +218,24 @@ def test_learns_contextual_bandit(lowlevel):
     q_values, _ = apply_q(network, online_variables(state), test_obs)
     accuracy = float(jnp.mean(jnp.argmax(q_values, axis=-1) == best_strike(test_obs)))
     assert accuracy > 0.8, f"greedy accuracy {accuracy:.3f}; final loss {float(losses[-1]):.4f}"
+
+
+def test_compute_targets_bootstrap_from_the_target_network():
+    """Non-terminal items: y = r + gamma * Q_target(s', argmax_a Q_online(s', a)), with target
+    parameters unlike the online ones; terminal items: y = r."""
+    network = make_network("lowlevel")
+    state = create_train_state(init_network("lowlevel", jax.random.PRNGKey(0)), CONFIG)
+    other = init_network("lowlevel", jax.random.PRNGKey(1))["params"]
+    state = state.replace(target_params=other)
+    batch = lowlevel_batch(jax.random.PRNGKey(2), jnp.ones(12, bool))
+    targets = np.asarray(compute_targets(state, batch, network, 0.9))
+    q_online = np.asarray(apply_q(network, {"params": state.params}, batch["next_obs"])[0])
+    q_target = np.asarray(apply_q(network, {"params": other}, batch["next_obs"])[0])
+    assert not np.allclose(q_online, q_target)
+    # The two networks rank the next actions differently on some items: their argmaxes differ.
+    assert (q_online.argmax(1) != q_target.argmax(1)).any()
+    chosen = q_target[np.arange(12), q_online.argmax(1)]
+    terminal = np.asarray(batch["terminal"])
+    expected = np.asarray(batch["reward"]) + 0.9 * np.where(terminal, 0.0, chosen)
+    assert (~terminal).sum() >= 6
+    np.testing.assert_allclose(targets, expected, rtol=1e-5, atol=1e-6)

@@ -81,3 +81,28 @@ def test_transfer_path_stays_above_objects():
 def test_impossible_strike_settings_are_refused(field, value):
     with pytest.raises(ValueError, match=field):
         StrikeConfig(**{field: value}).validate()
+
+
+def test_contact_point_is_the_lowest_torque_allowed_point_on_random_poses():
+    """Against a brute force over the 8 footprint points on random sizes, poses and strikes: the
+    chosen point faces the push (its outward normal against the direction) and no other such
+    point has a lower torque |r x d| (a choice by squareness instead differs on about 1 in 7)."""
+    rng = np.random.default_rng(1)
+    unit = np.asarray(FOOTPRINT_POINTS)
+    select = jax.jit(strike.select_contact_point)
+    for _ in range(300):
+        size = np.array([rng.uniform(0.05, 0.15), rng.uniform(0.05, 0.15), 0.03], np.float32)
+        pose = np.array([rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1), rng.uniform(-np.pi, np.pi)], np.float32)
+        action = int(rng.integers(16))
+        angle = 2 * np.pi * action / 16
+        d = np.array([np.cos(angle), np.sin(angle)])
+        c, s = np.cos(pose[2]), np.sin(pose[2])
+        rot = np.array([[c, -s], [s, c]])
+        r = (unit * size[:2] / 2) @ rot.T
+        normals = unit @ rot.T
+        torque = np.abs(r[:, 0] * d[1] - r[:, 1] * d[0])
+        allowed = normals @ d < -1e-6
+        best = torque[allowed].min()
+        i = int(select(pose, size, strike.push_direction(action)))
+        assert allowed[i], (pose, action, i)
+        assert torque[i] <= best + 1e-6, (pose, action, i, torque[i], best)

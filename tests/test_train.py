@@ -8,6 +8,7 @@ import dataclasses
 import os
 import subprocess
 import sys
+from types import SimpleNamespace
 
 import jax
 import jax.numpy as jnp
@@ -22,9 +23,15 @@ from mjx_strike.agent import driver, replay, training_log
 from mjx_strike.agent.config import TrainConfig
 from mjx_strike.agent.dqn import DQNConfig, create_train_state
 from mjx_strike.agent.networks import init_network
-from mjx_strike.agent.train import ONE_SHOT_COMPILER_OPTIONS, checkpoint_tree, make_train
+from mjx_strike.agent.train import (
+    ONE_SHOT_COMPILER_OPTIONS,
+    _empty_tracker,
+    _track_first_episode,
+    checkpoint_tree,
+    make_train,
+)
 from mjx_strike.core import heightmap
-from mjx_strike.envs.strike_env import EnvConfig
+from mjx_strike.envs.strike_env import EnvConfig, StrikeEnv
 
 TINY = TrainConfig(
     agent="lowlevel",
@@ -45,6 +52,58 @@ TINY_FLAGS = [
     "--learning-starts", "8", "--eval-episodes", "4", "--max-strikes", "3", "--batch-size", "8",
     "--epsilon-decay-strikes", "16", "--no-progress",
 ]  # fmt: skip
+
+
+def test_evaluation_tracks_each_environment_s_first_episode():
+    """Three evaluation environments over three strikes: 0 succeeds at strike 1 and then leaves the
+    table in its next episode, 1 leaves the table at strike 2, 2 never finishes. Only the first
+    episode counts; its obstacle displacement adds up until it ends."""
+
+    def stepped(done, success, out_of_bounds, strikes, distance, displacement):
+        return SimpleNamespace(
+            done=jnp.array(done),
+            metrics={"success": jnp.array(success), "out_of_bounds": jnp.array(out_of_bounds),
+                     "goal_distance": jnp.array(distance, jnp.float32),
+                     "obstacle_displacement": jnp.array(displacement, jnp.float32)},
+            info={"episode_strikes": jnp.array(strikes, jnp.int32)},
+        )
+
+    steps = [
+        stepped([True, False, False], [True, False, False], [False] * 3, [1, 0, 0], [0.01, 0.2, 0.3], [0.1, 0.2, 0.0]),
+        stepped([True, True, False], [False] * 3, [True, True, False], [1, 2, 0], [0.3, 0.25, 0.3], [0.5, 0.3, 0.0]),
+        stepped([False] * 3, [False] * 3, [False] * 3, [0, 0, 0], [0.3, 0.3, 0.3], [1.0, 1.0, 1.0]),
+    ]
+    tracker = _empty_tracker(3)
+    for step in steps:
+        tracker = _track_first_episode(tracker, step)
+    tracker = jax.device_get(tracker)
+    np.testing.assert_array_equal(tracker["finished"], [True, True, False])
+    np.testing.assert_array_equal(tracker["success"], [True, False, False])
+    np.testing.assert_array_equal(tracker["out_of_bounds"], [False, True, False])
+    np.testing.assert_array_equal(tracker["strikes"], [1, 2, 0])
+    np.testing.assert_allclose(tracker["goal_distance"], [0.01, 0.25, 0.0], rtol=1e-6)
+    np.testing.assert_allclose(tracker["obstacle_displacement"], [0.1, 0.5, 1.0], rtol=1e-6)
+
+
+def scripted_evaluation_start(state, env_config, edge_envs):
+    """``state`` whose greedy policy always strikes +x (action 0) and whose evaluation episodes
+    start with the target at the centre, or 1.5 cm inside the +x edge for the environments in
+    ``edge_envs``, goals far behind: an edge environment leaves the table at its first strike, a
+    centre one is truncated at the strike limit."""
+    env = StrikeEnv(env_config)
+    params = jax.device_get(state.learner.params)
+    head = params["q_values"]
+    params = {**params, "q_values": {"kernel": np.zeros_like(head["kernel"]),
+                                     "bias": np.eye(head["bias"].shape[0], dtype=head["bias"].dtype)[0]}}
+    start = jax.device_get(state.eval_start)
+    n = start.goal.shape[0]
+    target = np.zeros((n, 3), np.float32)
+    target[list(edge_envs), 0] = 0.235
+    goal = np.tile(np.array([-0.2, -0.2, 0.0], np.float32), (n, 1))
+    data = jax.jit(jax.vmap(env.place))(start.params, jnp.asarray(target), jnp.zeros((n, 0, 3)))
+    obs = np.concatenate([target, goal], 1)
+    eval_start = start.replace(data=jax.device_get(data), goal=goal, obs=obs, final_obs=obs)
+    return state.replace(learner=state.learner.replace(params=params, target_params=params), eval_start=eval_start)
 
 
 @pytest.fixture(scope="module")
@@ -128,6 +187,17 @@ def test_chunks_count_strikes_updates_and_evaluation(trained):
     # The target network follows the online one softly.
     learner = states[-1].learner
     assert not np.allclose(learner.params["q_values"]["kernel"], learner.target_params["q_values"]["kernel"])
+
+
+def test_chunk_evaluation_reports_the_first_episodes(trainer, trained):
+    """Evaluation episodes with known ends (see ``scripted_evaluation_start``): environments 1-3
+    leave the table at their first strike, environment 0 runs its 3 strikes."""
+    state = scripted_evaluation_start(trained[0][0], TINY.env_config(), edge_envs=(1, 2, 3))
+    _, m = trainer.run_chunk(state)
+    m = jax.device_get(m)
+    assert m["eval_finished"] == 1.0 and m["eval_success"] == 0.0
+    assert m["eval_out_of_bounds"] == 0.75
+    assert m["eval_strikes"] == pytest.approx((3 + 1 + 1 + 1) / 4)
 
 
 def test_replay_keeps_the_true_next_observation(trained):
