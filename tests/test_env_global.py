@@ -1,4 +1,7 @@
-"""The global task: obstacles, height maps and the collision penalty (a batch of 2)."""
+"""The global task: obstacles, height maps, refused strikes and the collision penalty (a batch of 2),
+and the MJX environment against the plain-MuJoCo twin on the same scenes."""
+
+import dataclasses
 
 import jax
 import jax.numpy as jnp
@@ -6,7 +9,11 @@ import numpy as np
 import pytest
 
 from mjx_strike import EnvConfig, StrikeEnv
+from mjx_strike.core.rules import strike_outcome
 from mjx_strike.core.shapes import ShapeKind, bounding_radius
+from mjx_strike.envs.mujoco_twin import MujocoStrikeEnv, scene_to_params
+from mjx_strike.evaluation import metrics
+from mjx_strike.scene.schema import Obstacle, Scene
 
 N = 2
 
@@ -58,25 +65,89 @@ def test_sampled_layouts_do_not_overlap(env):
         assert np.all(np.linalg.norm(g[:2] - c[1:], axis=1) > r[0] + r[1:])
 
 
-def test_collision_penalty_is_the_obstacle_displacement(env, start, step):
-    # Target at the centre, a box obstacle right in front of it along +x, struck along +x.
-    params = start.params.replace(
-        obstacle_kind=jnp.full((N, 2), ShapeKind.BOX),
-        obstacle_size=jnp.tile(jnp.array([0.04, 0.04, 0.04]), (N, 2, 1)),
-        target_size=jnp.tile(jnp.array([0.1, 0.1, 0.03]), (N, 1)),
-    )
-    target = jnp.zeros((N, 3))
-    obstacles = jnp.tile(jnp.array([[0.075, 0.0, 0.0], [-0.2, 0.2, 0.0]]), (N, 1, 1))
-    data = jax.vmap(env.place)(params, target, obstacles)
-    goal = jnp.tile(jnp.array([0.0, 0.2, 0.0]), (N, 1))
-    state = start.replace(data=data, params=params, goal=goal)
-    after = step(state, jnp.zeros(N, jnp.int32))
-    moved = np.asarray(after.final_obs["object_poses"][:, 1:, :2] - obstacles[:, :, :2])
-    displacement = np.linalg.norm(moved, axis=-1).sum(axis=1)
-    assert np.all(displacement > 0.005)
-    d0 = 0.2
-    d1 = np.linalg.norm(np.asarray(after.final_obs["vector"][:, :2] - goal[:, :2]), axis=1)
-    np.testing.assert_allclose(
-        np.asarray(after.reward), 100.0 * (d0 - d1) - 100.0 * displacement, atol=1e-3
-    )
-    np.testing.assert_allclose(np.asarray(after.metrics["obstacle_displacement"]), displacement, atol=1e-5)
+# Two scenes of two obstacles each (every obstacle slot filled, as MJX samples them), run in the
+# MJX environment and in the plain-MuJoCo twin: "blocked" (the conftest scene and a far cylinder),
+# struck along +x onto its cube; "contact", a cylinder 1 cm beyond the target's +y face and a
+# turned cuboid, struck along +y (the cylinder is pushed too).
+CONTACT = Scene(
+    "contact",
+    (0.10, 0.08, 0.03),
+    (0.0, 0.0, 0.0),
+    (0.0, -0.15, 0.0),
+    (Obstacle("cylinder", (0.025, 0.05), (0.0, 0.075, 0.0)), Obstacle("cuboid", (0.06, 0.03, 0.04), (-0.15, 0.12, 0.4))),
+)
+ACTIONS = (0, 4)
+
+
+@pytest.fixture(scope="module")
+def both_engines(env, start, step, blocked_scene):
+    """(scenes, MJX state at the scenes, MJX state after one strike, twin observations at reset,
+    twin outcomes and observations after the strike)."""
+    far = Obstacle("cylinder", (0.02, 0.04), (0.15, -0.15, 0.0))
+    blocked = dataclasses.replace(blocked_scene, obstacles=blocked_scene.obstacles + (far,))
+    scenes = (blocked, CONTACT)
+    converted = [scene_to_params(scene) for scene in scenes]
+    params = jax.tree.map(lambda ref, *leaves: jnp.asarray(np.stack(leaves), ref.dtype), start.params,
+                          *[c[0] for c in converted])
+    targets = jnp.asarray(np.stack([c[1] for c in converted]), jnp.float32)
+    obstacles = jnp.asarray(np.stack([c[2] for c in converted]), jnp.float32)
+    goal = jnp.asarray([scene.goal for scene in scenes], jnp.float32)
+    data = jax.jit(jax.vmap(env.place))(params, targets, obstacles)
+    obs = jax.jit(jax.vmap(env.observe))(data, params, goal)
+    state = start.replace(data=data, params=params, goal=goal, obs=obs, final_obs=obs)
+    after = step(state, jnp.asarray(ACTIONS, jnp.int32))
+    twins = [MujocoStrikeEnv(scene, EnvConfig(task="global")) for scene in scenes]
+    twin_start = [twin.observe() for twin in twins]
+    twin_outcomes = [twin.step(action) for twin, action in zip(twins, ACTIONS)]
+    twin_after = [twin.observe() for twin in twins]
+    return scenes, state, after, twin_start, twin_outcomes, twin_after
+
+
+def assert_close_observations(mjx_obs, twin_obs, pose_atol, yaw_atol, map_tolerance):
+    assert set(mjx_obs) == set(twin_obs)
+    np.testing.assert_array_equal(mjx_obs["object_kinds"], twin_obs["object_kinds"])
+    np.testing.assert_allclose(mjx_obs["object_sizes"], twin_obs["object_sizes"], atol=1e-6)
+    for name, poses in (("vector", lambda o: o["vector"].reshape(2, 3)), ("object_poses", lambda o: o["object_poses"])):
+        a, b = poses(mjx_obs), poses(twin_obs)
+        np.testing.assert_allclose(a[:, :2], b[:, :2], atol=pose_atol, err_msg=name)
+        np.testing.assert_allclose(metrics.yaw_change(a[:, 2], b[:, 2]), 0.0, atol=yaw_atol, err_msg=name)
+    maps = np.abs(mjx_obs["heightmap"] - twin_obs["heightmap"])
+    assert np.mean(maps > 1e-3) <= map_tolerance, np.mean(maps > 1e-3)
+
+
+def test_mjx_and_the_twin_observe_the_same_scene_alike(both_engines):
+    scenes, state, after, twin_start, _, twin_after = both_engines
+    for i, scene in enumerate(scenes):
+        mjx_start = jax.tree.map(lambda x, i=i: np.asarray(x[i]), state.obs)
+        np.testing.assert_allclose(mjx_start["vector"], np.r_[scene.target_pose, scene.goal], atol=1e-6)
+        # At the start both read the same poses: the same observation up to float32 rounding.
+        assert_close_observations(mjx_start, twin_start[i], 1e-6, 1e-6, 0.0)
+        # After a strike the physics differ (the arm against a lone tip): poses within 1.5 cm and
+        # 0.3 rad, and maps that agree outside the moved objects' edges.
+        mjx_after = jax.tree.map(lambda x, i=i: np.asarray(x[i]), after.final_obs)
+        assert_close_observations(mjx_after, twin_after[i], 0.015, 0.3, 0.03)
+
+
+def test_both_engines_refuse_a_strike_onto_an_obstacle(both_engines):
+    scenes, state, after, _, twin_outcomes, _ = both_engines
+    assert twin_outcomes[0].status == "blocked" and twin_outcomes[0].reward == 0.0
+    assert bool(after.metrics["blocked"][0]) and not bool(after.metrics["blocked"][1])
+    # The objects only settle (by microns) while the tip stays home.
+    assert abs(float(after.reward[0])) < 1e-3 and float(after.metrics["obstacle_displacement"][0]) < 1e-5
+    before = np.asarray(state.obs["object_poses"][0])
+    np.testing.assert_allclose(np.asarray(after.final_obs["object_poses"][0]), before, atol=1e-5)
+    np.testing.assert_allclose(twin_outcomes[0].target_pose, scenes[0].target_pose, atol=1e-6)
+    np.testing.assert_allclose(twin_outcomes[0].obstacle_poses, [o.pose for o in scenes[0].obstacles], atol=1e-6)
+
+
+def test_the_collision_penalty_reaches_the_mjx_reward(env, both_engines):
+    _, state, after, _, twin_outcomes, _ = both_engines
+    # The contact strike pushes the cylinder: both engines see it moved by centimetres.
+    moved = float(after.metrics["obstacle_displacement"][1])
+    assert moved > 0.005 and twin_outcomes[1].obstacle_displacement.sum() > 0.005
+    before, final = np.asarray(state.obs["object_poses"][1]), np.asarray(after.final_obs["object_poses"][1])
+    expected = strike_outcome(env.config, before[0], final[0], 0.015, before[1:], final[1:], np.asarray(state.goal[1]))
+    np.testing.assert_allclose(moved, float(expected["obstacle_displacement"]), atol=1e-5)
+    np.testing.assert_allclose(float(after.reward[1]), float(expected["reward"]), atol=1e-3)
+    assert float(after.reward[1]) < float(strike_outcome(env.config, before[0], final[0], 0.015, before[1:], before[1:],
+                                                         np.asarray(state.goal[1]))["reward"]) - 0.5

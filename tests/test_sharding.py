@@ -2,7 +2,8 @@
 
 The device count is fixed when JAX starts, so the sharded checks run in a subprocess started with
 ``--xla_force_host_platform_device_count=4``; this process keeps its single CPU device for the
-command-line checks. The subprocess compiles one sharded chunk (about 45 s on a 2-core CPU).
+command-line checks. The subprocess compiles one sharded chunk (about 45 s on a 2-core CPU) and runs it on several states, one with known
+evaluation outcomes.
 """
 
 import os
@@ -89,6 +90,16 @@ SHARDED_CHECKS = textwrap.dedent(
     continued, _ = trainer.run_chunk(restored)
     np.testing.assert_array_equal(np.asarray(continued.learner.params["q_values"]["kernel"]),
                                   np.asarray(states[2].learner.params["q_values"]["kernel"]))
+    # Evaluation results are gathered over the devices: one evaluation episode a device, the
+    # target of device 0's at the centre and the others' at the table's edge (test_train's
+    # scripted start), so device 0 alone would report no episode leaving the table.
+    sys.path.insert(0, sys.argv[2])
+    from test_train import scripted_evaluation_start
+    scripted = jax.device_put(scripted_evaluation_start(states[0], config.env_config(), (1, 2, 3)),
+                              trainer.state_shardings)
+    _, m = jax.device_get(trainer.run_chunk(scripted))
+    assert m["eval_finished"] == 1.0 and m["eval_out_of_bounds"] == 0.75, m
+    assert abs(m["eval_strikes"] - 1.5) < 1e-6, m
     print("sharded checks passed")
     """
 )
@@ -97,7 +108,7 @@ SHARDED_CHECKS = textwrap.dedent(
 def test_sharded_update_matches_one_device_and_sharded_chunks_run(tmp_path):
     env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=4", "JAX_PLATFORMS": "cpu"}
     result = subprocess.run(
-        [sys.executable, "-c", SHARDED_CHECKS, str(tmp_path / "checkpoint")],
+        [sys.executable, "-c", SHARDED_CHECKS, str(tmp_path / "checkpoint"), os.path.dirname(__file__)],
         env=env,
         capture_output=True,
         text=True,
