@@ -74,7 +74,7 @@ def test_unreadable_checkpoints_are_refused_by_name(tmp_path, content):
 def test_failed_write_keeps_the_old_checkpoint(tmp_path):
     path = tmp_path / "checkpoint"
     ckpt.save_checkpoint(path, 1, "lowlevel", {}, example_tree())
-    with pytest.raises(TypeError):
+    with pytest.raises(TypeError, match="object"):
         ckpt.save_checkpoint(path, 2, "lowlevel", {"unserialisable": object()}, example_tree())
     assert ckpt.read_checkpoint(path).step == 1 and os.listdir(path) == ["1"]
 

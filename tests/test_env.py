@@ -91,7 +91,7 @@ def test_distance_reward_is_the_decrease_of_goal_distance(env, centre_strikes):
     d0 = np.linalg.norm(np.asarray(before.obs[:, :2]) - goal, axis=1)
     d1 = np.linalg.norm(np.asarray(after.final_obs[:, :2]) - goal, axis=1)
     assert not bool(np.any(after.terminal))
-    np.testing.assert_allclose(np.asarray(after.reward), 100.0 * (d0 - d1), atol=1e-3)
+    np.testing.assert_allclose(np.asarray(after.reward), env.config.distance_reward_scale * (d0 - d1), atol=1e-3)
     assert np.all(np.asarray(after.info["strikes"]) == 1)
 
 
@@ -103,10 +103,13 @@ def test_goal_reward_and_auto_reset(env, fns, start):
     after = fns["step"](state, jnp.arange(N, dtype=jnp.int32))
     assert bool(np.all(after.terminal)) and bool(np.all(after.metrics["success"]))
     d1 = np.linalg.norm(np.asarray(after.final_obs[:, :2]) - goal[:, :2], axis=1)
-    np.testing.assert_allclose(np.asarray(after.reward), 100.0 * (0.03 - d1) + 100.0, atol=1e-3)
+    scale, bonus = env.config.distance_reward_scale, env.config.goal_reward
+    np.testing.assert_allclose(np.asarray(after.reward), scale * (0.03 - d1) + bonus, atol=1e-3)
     # Finished environments were reset inside the batch: new episode, fresh observation,
     # while final_obs keeps where the strike really left the target.
     assert np.all(np.asarray(after.info["strikes"]) == 0)
+    # The fresh episode's return starts at zero (the finished one's is this strike's reward).
+    np.testing.assert_array_equal(np.asarray(after.info["episode_return"]), 0.0)
     assert np.all(np.asarray(after.info["episode_success"]))
     assert not np.allclose(np.asarray(after.obs), np.asarray(after.final_obs))
     np.testing.assert_allclose(np.asarray(after.obs[:, :2]), np.asarray(after.data.qpos[:, :2]), atol=1e-6)
@@ -119,7 +122,7 @@ def test_out_of_bounds(env, fns, start):
     after = fns["step"](state, jnp.zeros(N, jnp.int32))
     assert bool(np.all(after.metrics["out_of_bounds"]))
     assert bool(np.all(after.terminal)) and not bool(np.any(after.metrics["success"]))
-    assert np.all(np.asarray(after.reward) < -99.0)
+    assert np.all(np.asarray(after.reward) < -env.config.out_of_bounds_penalty + 1.0)
 
 
 def test_truncation_is_not_terminal(fns, start, env):

@@ -246,7 +246,14 @@ def test_random_scenes_are_generated_and_saved(tmp_path, capsys):
     assert names == ["r01", "r02"]
 
 
-def test_video_is_rendered_where_opengl_works(tmp_path):
+def test_video_is_rendered_where_opengl_works(tmp_path, monkeypatch):
+    # Probing the backends (each in a fresh process) is quick; without one there is no video to
+    # check, and the refusal is test_video_without_opengl_says_so_and_still_evaluates's.
+    monkeypatch.setenv("MUJOCO_GL", "")  # restored afterwards: the probe sets the one it found
+    monkeypatch.delenv("MUJOCO_GL")
+    backend, tried = gl_backend.choose_gl_backend()
+    if backend is None:
+        pytest.skip(f"no OpenGL backend works here (tried {', '.join(tried)})")
     # A fresh process: MuJoCo picks its OpenGL backend when first imported.
     scene = dict(VALID_SCENE, goal=[-0.08, -0.15, 0.0])  # one or two strikes away
     scene_file = _scene_file(tmp_path, {"scenes": [scene]})
@@ -262,10 +269,8 @@ def test_video_is_rendered_where_opengl_works(tmp_path):
     )
     assert finished.returncode == 0, finished.stderr
     videos = list(tmp_path.glob("results_a_astar_lowlevel.*"))
-    if "no OpenGL backend works here" in finished.stdout:
-        assert videos == []
-    else:
-        assert len(videos) == 1 and videos[0].suffix in (".mp4", ".gif") and videos[0].stat().st_size > 0
+    assert "no OpenGL backend works here" not in finished.stdout
+    assert len(videos) == 1 and videos[0].suffix in (".mp4", ".gif") and videos[0].stat().st_size > 0
 
 
 def test_video_without_opengl_says_so_and_still_evaluates(tmp_path, capsys, monkeypatch):
@@ -468,7 +473,7 @@ def test_other_bad_arguments_exit_2(tmp_path, capsys):
 
 def test_results_are_written_whole_or_not_at_all(tmp_path):
     path = tmp_path / "results.json"
-    with pytest.raises(TypeError):
+    with pytest.raises(TypeError, match="not JSON serializable"):
         evaluation.write_json(path, {"frameworks": {"bad": object()}})
     assert list(tmp_path.iterdir()) == []
     evaluation.write_json(path, {"frameworks": {}})

@@ -67,7 +67,7 @@ def test_wilson_interval_on_known_values():
     z2 = 1.959963984540054**2
     assert wilson_interval(12, 12) == pytest.approx((12 / (12 + z2), 1.0))
     assert wilson_interval(0, 12) == pytest.approx((0.0, z2 / (12 + z2)))
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="0 <= successes <= trials"):
         wilson_interval(3, 2)
 
 

@@ -7,6 +7,8 @@ import numpy as np
 import pytest
 
 from mjx_strike import evaluation
+from mjx_strike.agent import checkpoint as ckpt
+from mjx_strike.agent import networks
 from mjx_strike.evaluation.policies import load_policy
 from mjx_strike.scene.io import load_scenes
 
@@ -47,6 +49,21 @@ def test_astar_with_the_shipped_lowlevel_policy_solves_the_shipped_scenes(astar_
 def test_shipped_checkpoints_fit_their_networks(path, agent):
     # Loading checks every parameter's shape against the agent's network; then it must act.
     policy = load_policy(path, agent)
-    vector = np.array([0.0, 0.0, 0.0, 0.1, 0.1, 0.0], np.float32)
-    obs = vector if agent == "lowlevel" else {"heightmap": np.zeros((224, 224, 1), np.float32), "vector": vector}
-    assert 0 <= policy(obs) < 16
+    network = networks.make_network(agent)
+    variables = ckpt.load_policy_variables(path, agent)
+    rng = np.random.default_rng(0)
+    heightmap = np.zeros((224, 224, 1), np.float32)
+    heightmap[40:90, 120:150] = 0.04
+    actions = []
+    for _ in range(4):
+        vector = np.r_[rng.uniform(-0.15, 0.15, 2), rng.uniform(-np.pi, np.pi), rng.uniform(-0.15, 0.15, 2), 0.0]
+        vector = vector.astype(np.float32)
+        obs = vector if agent == "lowlevel" else {"heightmap": heightmap, "vector": vector}
+        batch = obs[None] if agent == "lowlevel" else {"heightmap": heightmap[None], "vector": vector[None]}
+        q = np.asarray(networks.apply_q(network, variables, batch)[0][0])
+        assert q.shape == (16,) and np.all(np.isfinite(q))
+        assert policy(obs) == int(np.argmax(q))
+        assert policy.ranked_actions(obs) == [int(a) for a in np.argsort(-q, kind="stable")]
+        actions.append(policy(obs))
+    # A trained striker aims: different poses and goals call for different strikes.
+    assert len(set(actions)) > 1

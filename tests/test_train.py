@@ -346,7 +346,7 @@ def test_cli_trains_is_interrupted_and_resumes(cli, trainer, trained, tmp_path, 
     assert set(variables) == {"params"}
     best = max(r["eval_success"] for r in records)
     assert ckpt.read_policy(out / "policy.msgpack")["metadata"]["eval_success"] == best
-    with pytest.raises(ckpt.CheckpointError):
+    with pytest.raises(ckpt.CheckpointError, match="policy.msgpack"):
         ckpt.load_policy_variables(out / "policy.msgpack", "global")
     png = (out / "learning_curve.png").read_bytes()
     assert png.startswith(b"\x89PNG")
