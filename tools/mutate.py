@@ -75,7 +75,7 @@ MUTATIONS = (
         "        if isinstance(obs, dict) and \"heightmap\" in obs:\n"
         "            obs[\"heightmap\"] = obs[\"heightmap\"].transpose(1, 0, 2)\n"
         "        return obs\n",
-        ("tests/test_mujoco_twin.py", "tests/test_env_global.py"),
+        ("tests/test_mujoco_twin.py", "tests/test_strike_env_global.py"),
     ),
     Mutation(
         "mjx-executes-blocked",
@@ -83,7 +83,7 @@ MUTATIONS = (
         "mjx_strike/envs/strike_env.py",
         "executed = plan.reachable & ~blocked",
         "executed = plan.reachable",
-        ("tests/test_env_global.py",),
+        ("tests/test_strike_env_global.py",),
     ),
     Mutation(
         "autoreset-keeps-return",
@@ -91,7 +91,7 @@ MUTATIONS = (
         "mjx_strike/envs/wrappers.py",
         '"episode_return": pick(fresh.info["episode_return"], state.info["episode_return"]),',
         '"episode_return": state.info["episode_return"],',
-        ("tests/test_wrappers.py", "tests/test_env.py"),
+        ("tests/test_wrappers.py", "tests/test_strike_env.py"),
     ),
     Mutation(
         "eval-tracks-last-episode",

@@ -1,25 +1,21 @@
-"""Evaluation: shipped and generated scenes, episodes, policies, evaluate.py end to end, bad input."""
+"""evaluate.py end to end: Table I, replicas, worker processes, videos, bad input, faults, resume."""
 
 import copy
 import json
 import math
 import os
-import re
 import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
 
-import jax
 import numpy as np
 import pytest
 from PIL import Image
 
 from mjx_strike import evaluate as evaluate_cli
 from mjx_strike import evaluation
-from mjx_strike.agent import checkpoint, networks
-from mjx_strike.evaluation import episodes, metrics, outputs, policies, video
 from mjx_strike.scene.io import load_scenes
 from mjx_strike.sim import gl_backend
 
@@ -34,113 +30,6 @@ VALID_SCENE = {
         {"shape": "cylinder", "size": [0.025, 0.04], "pose": [0.1, -0.05, 0.0]},
     ],
 }
-
-
-def random_variables(agent, seed=1):
-    """Variables of the agent's network drawn directly (running the CNN's initialiser on a CPU
-    costs seconds): small normal weights, BatchNorm statistics of a unit normal."""
-    rng = np.random.default_rng(seed)
-    template = jax.eval_shape(lambda key: networks.init_network(agent, key), jax.random.PRNGKey(0))
-
-    def draw(path, leaf):
-        name = jax.tree_util.keystr(path)
-        if "'var'" in name or "'scale'" in name:
-            return np.ones(leaf.shape, leaf.dtype)
-        if "'mean'" in name:
-            return np.zeros(leaf.shape, leaf.dtype)
-        return rng.normal(0.0, 0.05, leaf.shape).astype(leaf.dtype)
-
-    return jax.tree_util.tree_map_with_path(draw, template)
-
-
-@pytest.fixture(scope="module")
-def policy_files(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("policies")
-    paths = {}
-    for agent in networks.AGENTS:
-        paths[agent] = folder / f"{agent}.msgpack"
-        checkpoint.save_policy(paths[agent], agent, random_variables(agent), {})
-    return paths
-
-
-def test_shipped_scenes_block_most_straight_paths():
-    scenes = load_scenes(evaluation.SCENES_PATH)
-    assert [s.name for s in scenes] == [f"s{i:02d}" for i in range(1, 13)]
-    assert sum(evaluation.straight_path_blocked(s) for s in scenes) >= 9
-    assert {o.shape for s in scenes for o in s.obstacles} == {"cube", "cuboid", "cylinder"}
-    evaluation.check_scenes(scenes)
-    for scene in scenes:
-        plan = evaluation.plan_path(scene)
-        np.testing.assert_allclose(plan.waypoints[-1], scene.goal[:2])
-
-
-def test_make_scenes_is_reproducible_and_blocks_as_asked():
-    first, again = evaluation.make_scenes(4, seed=7), evaluation.make_scenes(4, seed=7)
-    assert first == again and [s.name for s in first] == ["r01", "r02", "r03", "r04"]
-    assert evaluation.make_scenes(4, seed=8) != first
-    assert all(
-        evaluation.straight_path_blocked(s) for s in evaluation.make_scenes(3, 1, blocked_fraction=1.0)
-    )
-    assert not any(
-        evaluation.straight_path_blocked(s) for s in evaluation.make_scenes(3, 1, blocked_fraction=0.0)
-    )
-
-
-def test_scripted_policy_aims_at_the_goal():
-    def action(goal_xy):
-        return policies.scripted_lowlevel_policy(np.array([0.0, 0.0, 1.0, goal_xy[0], goal_xy[1], 0.0]))
-
-    assert action((1.0, 0.0)) == 0 and action((0.0, 1.0)) == 4 and action((-1.0, -0.01)) == 8
-    assert action((1.0, -0.1)) == 0 and action((1.0, -1.0)) == 14
-    assert policies.scripted_lowlevel_policy({"vector": np.array([0, 0, 0, 0, -1, 0.0])}) == 12
-
-
-def test_loaded_policies_act_greedily_and_refuse_the_wrong_file(policy_files, tmp_path):
-    policy = policies.load_policy(policy_files["lowlevel"], "lowlevel")
-    obs = np.array([0.1, -0.05, 0.3, -0.1, 0.1, 0.0], np.float32)
-    variables = random_variables("lowlevel")
-    q_values, _ = networks.apply_q(networks.make_network("lowlevel"), variables, obs[None])
-    assert policy(obs) == int(np.argmax(q_values[0]))
-    with pytest.raises(checkpoint.CheckpointError, match=f"{policy_files['global']}.*'global' policy"):
-        policies.load_policy(policy_files["global"], "lowlevel")
-    missing = tmp_path / "none.msgpack"
-    with pytest.raises(checkpoint.CheckpointError, match=f"{missing}: no such file"):
-        policies.load_policy(missing, "global")
-
-
-def test_planner_clearance_widens_the_collision_radii_and_the_detour():
-    scene = load_scenes(evaluation.SCENES_PATH)[2]  # start and goal outside the radii
-    centers, radii = evaluation.collision_model(scene)
-    _, widened = evaluation.collision_model(scene, clearance=0.02)
-    np.testing.assert_allclose(widened, radii + 0.02)
-    paper = evaluation.EvaluationConfig(planner_collision_weight=1.0, planner_clearance=0.0)
-    ours = evaluation.EvaluationConfig()
-
-    def closest_approach(config):
-        # The planned path, sampled every millimetre, against the radii of the paper's cost.
-        path = evaluation.plan_path(scene, config).path
-        points = np.concatenate([np.linspace(a, b, 50) for a, b in zip(path[:-1], path[1:])])
-        return np.min(np.linalg.norm(points[:, None] - centers[None], axis=-1) - radii[None])
-
-    # The paper's cost cuts into a collision radius of this scene; ours keeps out of them.
-    assert closest_approach(paper) < -0.01
-    assert closest_approach(ours) > -1e-3
-
-
-def test_astar_episode_record():
-    scene = load_scenes(evaluation.SCENES_PATH)[0]
-    record = evaluation.run_astar_lowlevel(scene, policies.scripted_lowlevel_policy)
-    assert set(metrics.REQUIRED_KEYS) <= set(record)
-    assert record["name"] == scene.name and record["framework"] == "astar_lowlevel"
-    planned = np.array(record["planned_path"])
-    np.testing.assert_allclose(planned[0], scene.target_pose[:2], atol=1e-5)
-    np.testing.assert_allclose(planned[-1], scene.goal[:2], atol=1e-5)
-    assert record["success"] == (record["final_position_error"] < 0.05)
-    assert record["strikes"] == len(record["strike_log"]) > 0
-    assert len(record["executed_path"]) > record["strikes"]
-    assert record["planning_time_s"] > 0 and record["wall_clock_s"] > record["planning_time_s"]
-    assert len(record["obstacles_final"]) == len(scene.obstacles)
-    metrics.summarize([record])
 
 
 TIMING_KEYS = ("wall_clock_s", "planning_time_s", "mean_wall_clock_s", "mean_planning_time_s", "processes")
@@ -287,16 +176,6 @@ def test_video_without_opengl_says_so_and_still_evaluates(tmp_path, capsys, monk
         "--video: no OpenGL backend works here (tried MUJOCO_GL=egl, MUJOCO_GL=osmesa, MUJOCO_GL=glfw)"
         in printed
     )
-
-
-def test_video_recorder_writes_a_gif_without_ffmpeg(tmp_path, monkeypatch):
-    monkeypatch.setattr(video.shutil, "which", lambda name: None)
-    recorder = evaluation.VideoRecorder(width=32, height=24)
-    recorder.frames = [np.full((24, 32, 3), value, np.uint8) for value in (0, 120, 250)]
-    written = recorder.save(tmp_path / "clip.mp4")
-    assert written == tmp_path / "clip.gif"
-    with Image.open(written) as image:
-        assert image.n_frames == 3
 
 
 def _scene_file(tmp_path, content) -> Path:
@@ -471,42 +350,6 @@ def test_other_bad_arguments_exit_2(tmp_path, capsys):
         _assert_refused(code, capsys, results_path, f"{flag} must be at least 1, got 0")
 
 
-def test_results_are_written_whole_or_not_at_all(tmp_path):
-    path = tmp_path / "results.json"
-    with pytest.raises(TypeError, match="not JSON serializable"):
-        evaluation.write_json(path, {"frameworks": {"bad": object()}})
-    assert list(tmp_path.iterdir()) == []
-    evaluation.write_json(path, {"frameworks": {}})
-    assert json.loads(path.read_text()) == {"frameworks": {}} and list(tmp_path.iterdir()) == [path]
-
-
-class _RankedPolicy:
-    """Always prefers pushing +x (action 0), then +y (action 4), then the rest."""
-
-    def ranked_actions(self, obs):
-        return [0, 4] + [a for a in range(16) if a not in (0, 4)]
-
-    def __call__(self, obs):
-        return 0
-
-
-def test_a_blocked_favourite_strike_falls_back_to_the_next_executable_one(blocked_scene):
-    from mjx_strike.envs.mujoco_twin import MujocoStrikeEnv
-
-    scene = blocked_scene
-    config = evaluation.EvaluationConfig()
-    env = MujocoStrikeEnv(scene, config.env_config("lowlevel"))
-    assert env.plan_motion(0).status == "blocked"
-    episode = episodes._Episode(scene, env, config)
-    assert episode.choose(_RankedPolicy(), env.observe())[0] == 4
-    assert episode.fallbacks == 1
-    strict = episodes._Episode(scene, env, evaluation.EvaluationConfig(executable_fallback=False))
-    assert strict.choose(_RankedPolicy(), env.observe())[0] == 0
-
-
-# ----------------------------------------------------------------------------- faults
-
-
 def test_an_output_that_cannot_be_written_is_refused_before_any_episode(tmp_path, capsys):
     a_file = tmp_path / "file"
     a_file.write_text("")
@@ -540,42 +383,6 @@ def test_an_empty_scene_file_is_refused(tmp_path, capsys):
     results_path = tmp_path / "results.json"
     code = evaluate_cli.main(["--scene-file", str(path), "--policy", "scripted", "--json", str(results_path)])
     _assert_refused(code, capsys, results_path, str(path), "holds no scenes")
-
-
-def test_scene_names_make_safe_file_names_inside_the_output_directory(tmp_path):
-    names = ["../escaped", "x" * 300, "a/b", ".hidden", "s01"]
-    stems = [outputs.safe_file_stem(name) for name in names]
-    assert stems[-1] == "s01"
-    assert len(set(stems)) == len(stems)
-    for stem in stems:
-        assert re.fullmatch(r"[A-Za-z0-9._-]{1,100}", stem) and not stem.startswith(".")
-    files = outputs.ResultFiles.beside(
-        tmp_path / "out" / "r.json", [(name, "astar_lowlevel") for name in names], tmp_path / "s.json"
-    )
-    assert all(path.parent == tmp_path / "out" for path in files.all()[:-1])
-    outputs.check_outputs(files.all())  # each can be created: no name is too long
-
-
-def test_the_episode_log_drops_a_torn_line_and_refuses_another_run(tmp_path):
-    from mjx_strike.evaluation import episode_log
-
-    path = tmp_path / "r.episodes.jsonl"
-    identity = {"scenes": [{"name": "a"}], "replicas": 2}
-    log = episode_log.EpisodeLog(path, identity)
-    log({"framework": "astar_lowlevel", "name": "a", "replica": 0, "apd": 0.5})
-    log.close()
-    with open(path, "a") as torn:
-        torn.write('{"framework": "astar_lowlevel", "na')
-    assert [r["replica"] for r in episode_log.read(path, identity)] == [0]
-    log = episode_log.EpisodeLog(path, identity, resume=True)
-    log({"framework": "astar_lowlevel", "name": "a", "replica": 1, "apd": 0.25})
-    log.close()
-    assert [r["replica"] for r in episode_log.read(path, identity)] == [0, 1]
-    with pytest.raises(episode_log.EpisodeLogError, match="written by another evaluation"):
-        episode_log.read(path, {**identity, "replicas": 3})
-    path.write_text("not a log\n")
-    with pytest.raises(episode_log.EpisodeLogError, match="not an episode log"):
-        episode_log.read(path, identity)
 
 
 def test_ctrl_c_keeps_the_finished_episodes_and_resume_finishes_the_run(tmp_path, capsys):
