@@ -41,7 +41,10 @@ def bounding_radius(kind, size):
     """Largest distance from an object's centre to its footprint's boundary: half the diagonal of
     a box, the radius of a cylinder. ``kind`` [...] and ``size`` [..., 3] (JAX or NumPy arrays,
     or a Python kind and size) broadcast over leading axes."""
-    xp = jnp if isinstance(size, jax.Array) else np
-    size = xp.asarray(size)
-    box = xp.linalg.norm(size[..., :2], axis=-1) / 2
-    return xp.where(xp.asarray(kind) == ShapeKind.BOX, box, size[..., 0])
+    if isinstance(size, jax.Array):
+        box = jnp.linalg.norm(size[..., :2], axis=-1) / 2
+        return jnp.where(jnp.asarray(kind) == ShapeKind.BOX, box, size[..., 0])
+    # On the host the C library's hypot, as the planner has always computed it (bit for bit).
+    size = np.asarray(size, float)
+    box = 0.5 * np.hypot(size[..., 0], size[..., 1])
+    return np.where(np.asarray(kind) == ShapeKind.BOX, box, size[..., 0])
