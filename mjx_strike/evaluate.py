@@ -24,8 +24,6 @@ marked partial, and exits 130; the same command with --resume then runs only wha
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import math
 import os
 import shlex
 import sys
@@ -78,58 +76,26 @@ def parse_args(argv=None) -> argparse.Namespace:
     return parser.parse_args(argv)
 
 
-def evaluation_config(args):
-    """The EvaluationConfig of the command line: its defaults, with the flags given."""
-    from mjx_strike.evaluation.config import EvaluationConfig
-
-    if args.replicas < 1 or args.workers < 1:
-        flag = "--replicas" if args.replicas < 1 else "--workers"
-        raise ValueError(f"{flag} must be at least 1, got {getattr(args, flag[2:])}")
-    config = EvaluationConfig()
-    for flag, field, lowest in (("collision_weight", "planner_collision_weight", 0.0),
-                                ("planner_clearance", "planner_clearance", 0.0),
-                                ("disturbance_threshold", "disturbance_threshold", None)):
-        value = getattr(args, flag)
-        if value is None:
-            continue
-        if not (math.isfinite(value) and (value > 0 if lowest is None else value >= lowest)):
-            bound = "> 0" if lowest is None else ">= 0"
-            raise ValueError(f"--{flag.replace('_', '-')} must be a finite number {bound}, got {value}")
-        config = dataclasses.replace(config, **{field: value})
-    return config
-
-
-def load_scenes(args):
-    from mjx_strike.evaluation.scene_sets import make_scenes, shipped_scenes, with_physics
-    from mjx_strike.scene.io import load_scenes as load_scene_file
-
-    if args.scene_file is not None:
-        try:
-            scenes = load_scene_file(args.scene_file)
-        except OSError as error:
-            raise ValueError(f"scene file {args.scene_file}: cannot be read: {error.strerror or error}") from error
-        if not scenes:
-            raise ValueError(f"scene file {args.scene_file}: holds no scenes")
-    elif args.random is not None:
-        if args.random < 1:
-            raise ValueError(f"--random needs at least 1 scene, got {args.random}")
-        scenes = make_scenes(args.random, args.seed)
-    else:
-        scenes = shipped_scenes(12 if args.scenes is None else args.scenes)
-    return with_physics(scenes, args.friction, args.target_mass, args.obstacle_mass)
-
-
 def prepare(args, video_backend, tried):
     """Everything a run needs, checked before any episode: (config, scenes, policies, notes,
     recorders, output files, episode log identity, finished episodes)."""
     from mjx_strike.agent.checkpoint import CheckpointError
     from mjx_strike.evaluation import episode_log, policies
+    from mjx_strike.evaluation.config import EvaluationConfig
     from mjx_strike.evaluation.outputs import ResultFiles, check_outputs
-    from mjx_strike.evaluation.scene_sets import check_model_fits
+    from mjx_strike.evaluation.scene_sets import check_model_fits, scene_set, with_physics
     from mjx_strike.evaluation.video import VideoRecorder
 
-    config = evaluation_config(args)
-    scenes = load_scenes(args)  # validated as they are read or drawn
+    if args.replicas < 1 or args.workers < 1:
+        flag = "--replicas" if args.replicas < 1 else "--workers"
+        raise ValueError(f"{flag} must be at least 1, got {getattr(args, flag[2:])}")
+    config = EvaluationConfig().with_flags(
+        planner_collision_weight=args.collision_weight,
+        planner_clearance=args.planner_clearance,
+        disturbance_threshold=args.disturbance_threshold,
+    )
+    scenes = scene_set(args.scene_file, args.random, args.seed, args.scenes)  # validated as read or drawn
+    scenes = with_physics(scenes, args.friction, args.target_mass, args.obstacle_mass)
     check_model_fits(scenes)
     checkpoints = {"astar_lowlevel": args.lowlevel_checkpoint, "global_rl": args.global_checkpoint}
     try:

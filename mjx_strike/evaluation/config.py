@@ -4,12 +4,16 @@ are."""
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable
 from typing import Any
 
 from mjx_strike.envs.mujoco_twin import ObjectDefaults
 from mjx_strike.envs.strike_env import EnvConfig
 from mjx_strike.scene.replicas import Perturbation
+
+# The command-line flags of the settings that have one under another name.
+_FLAGS = {"planner_collision_weight": "collision_weight"}
 
 Policy = Callable[[Any], int]
 FrameHook = Callable[[Any, Any], None]
@@ -50,6 +54,19 @@ class EvaluationConfig:
     disturbance_threshold: float = 0.01
     defaults: ObjectDefaults = ObjectDefaults()
     perturbation: Perturbation = Perturbation()
+
+    def with_flags(self, **values) -> EvaluationConfig:
+        """This config with each value given (not None) set; ValueError, naming the command-line
+        flag, for a collision weight or clearance that is not a finite number >= 0 or a
+        disturbance threshold that is not one > 0."""
+        for field, value in values.items():
+            if value is None:
+                continue
+            positive = field == "disturbance_threshold"
+            if not (math.isfinite(value) and (value > 0 if positive else value >= 0)):
+                flag = _FLAGS.get(field, field).replace("_", "-")
+                raise ValueError(f"--{flag} must be a finite number {'> 0' if positive else '>= 0'}, got {value}")
+        return dataclasses.replace(self, **{field: v for field, v in values.items() if v is not None})
 
     def env_config(self, task: str) -> EnvConfig:
         return EnvConfig(task=task, goal_threshold=self.goal_threshold)

@@ -120,6 +120,25 @@ def check_model_fits(scenes: Sequence[Scene]) -> None:
         scene_to_params(scene)
 
 
+def scene_set(scene_file=None, random: int | None = None, seed: int = 0, shipped: int | None = None) -> list[Scene]:
+    """The scenes of a scene file, or ``random`` generated ones from ``seed``, or else the first
+    ``shipped`` (default 12) shipped ones; ValueError naming the problem (a file that cannot be
+    read or holds no scenes, a count out of range), SceneError for an invalid file."""
+    if scene_file is not None:
+        try:
+            scenes = load_scenes(scene_file)
+        except OSError as error:
+            raise ValueError(f"scene file {scene_file}: cannot be read: {error.strerror or error}") from error
+        if not scenes:
+            raise ValueError(f"scene file {scene_file}: holds no scenes")
+        return scenes
+    if random is not None:
+        if random < 1:
+            raise ValueError(f"--random needs at least 1 scene, got {random}")
+        return make_scenes(random, seed)
+    return shipped_scenes(12 if shipped is None else shipped)
+
+
 def shipped_scenes(count: int = 12) -> list[Scene]:
     """The first ``count`` shipped scenes (``SCENES_PATH``)."""
     shipped = load_scenes(SCENES_PATH)
