@@ -38,6 +38,13 @@ DEFAULT_JSON = Path("runs") / "evaluation" / "results.json"
 EXIT_USAGE, EXIT_INTERRUPTED = 2, 130
 
 
+def usable_cpus() -> int:
+    """The CPUs this process may run on (all of them where the platform cannot say, as on macOS)."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
 def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     source = parser.add_mutually_exclusive_group()
@@ -64,7 +71,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     add("--replicas", type=int, default=8, metavar="K",
         help="episodes per scene and framework: the scene as written, then K - 1 perturbed by at most 1 mm, "
         "0.01 rad and 2 %% in friction and masses (default 8; 1: the scene alone)")
-    add("--workers", type=int, default=len(os.sched_getaffinity(0)), metavar="N",
+    add("--workers", type=int, default=usable_cpus(), metavar="N",
         help="processes that run episodes (default: the CPUs this process may use); results do not depend on it")
     add("--disturbance-threshold", type=float, metavar="METRES",
         help="an obstacle moved further than this makes a success not collision-free (default 0.01)")
