@@ -182,15 +182,17 @@ def restore_state(state: TrainerState, checkpoint: checkpoint_lib.Checkpoint) ->
     return state.replace(**checkpoint_lib.restore_checkpoint(checkpoint, checkpoint_tree(state)))
 
 
-def host_available_bytes() -> int:
+def host_available_bytes() -> int | None:
     """Memory the host can give new allocations without swapping (MemAvailable where the kernel
-    reports it, else the free pages)."""
+    reports it, else the free pages), or None where the platform tells neither (macOS)."""
     with contextlib.suppress(OSError, ValueError):
         with open("/proc/meminfo") as meminfo:
             for line in meminfo:
                 if line.startswith("MemAvailable:"):
                     return int(line.split()[1]) * 1024
-    return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    with contextlib.suppress(OSError, ValueError):
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    return None
 
 
 def available_memory(devices) -> tuple[int, str] | None:
@@ -198,7 +200,8 @@ def available_memory(devices) -> tuple[int, str] | None:
     devices, which share it; the allocators' headroom summed over accelerators; None where an
     accelerator does not report it."""
     if devices[0].platform == "cpu":
-        return host_available_bytes(), "the host"
+        available = host_available_bytes()
+        return None if available is None else (available, "the host")
     free = 0
     for device in devices:
         stats = device.memory_stats() or {}
