@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from mjx_strike.core.shapes import ShapeKind
-from mjx_strike.envs.mujoco_twin import MujocoStrikeEnv, ObjectDefaults, scene_to_params
+from mjx_strike.envs.mujoco_twin import MujocoStrikeEnv, scene_to_params
 from mjx_strike.envs.strike_env import EnvConfig
-from mjx_strike.scene.schema import Obstacle, Scene, SceneError
+from mjx_strike.scene.schema import ObjectDefaults, Obstacle, Scene, SceneError
 from mjx_strike.sim import model as model_lib
 
 FREE = Scene("free", (0.10, 0.09, 0.03), (-0.05, -0.05, 0.3), (0.10, 0.10, 0.0), ())

@@ -6,11 +6,10 @@ import numpy as np
 import pytest
 
 from mjx_strike import evaluation
-from mjx_strike.envs.mujoco_twin import ObjectDefaults
 from mjx_strike.scene import replicas
 from mjx_strike.scene.io import load_scenes
 from mjx_strike.scene.replicas import Perturbation
-from mjx_strike.scene.schema import Obstacle, Scene, SceneError, validate_scene
+from mjx_strike.scene.schema import ObjectDefaults, Obstacle, Scene, SceneError, validate_scene
 
 
 @pytest.fixture(scope="module")

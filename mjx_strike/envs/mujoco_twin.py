@@ -36,18 +36,8 @@ from mjx_strike.core.rules import strike_outcome
 from mjx_strike.core.shapes import KIND_OF_SHAPE, ShapeKind
 from mjx_strike.envs import observation
 from mjx_strike.envs.strike_env import EnvConfig
-from mjx_strike.scene.schema import Scene, SceneError
+from mjx_strike.scene.schema import ObjectDefaults, Scene, SceneError
 from mjx_strike.sim import model as model_lib
-
-
-@dataclasses.dataclass(frozen=True)
-class ObjectDefaults:
-    """Physical parameters a scene may leave out: the authors' friction 1.1 and 0.1 kg obstacles,
-    and the model file's 0.2 kg target."""
-
-    friction: float = 1.1
-    target_mass: float = 0.2
-    obstacle_mass: float = 0.1
 
 
 def scene_to_params(scene: Scene, defaults: ObjectDefaults = ObjectDefaults()):

@@ -8,9 +8,9 @@ import math
 from collections.abc import Callable
 from typing import Any
 
-from mjx_strike.envs.mujoco_twin import ObjectDefaults
 from mjx_strike.envs.strike_env import EnvConfig
 from mjx_strike.scene.replicas import Perturbation
+from mjx_strike.scene.schema import ObjectDefaults
 
 # The command-line flags of the settings that have one under another name.
 _FLAGS = {"planner_collision_weight": "collision_weight"}

@@ -47,7 +47,8 @@ def _line(value) -> str:
 
 
 def read(path, identity: dict) -> list[dict]:
-    """The episode records of the log at ``path`` written by a run of this ``identity``."""
+    """The episode records of the log at ``path`` written by a run of this ``identity`` (as
+    :func:`run_identity` gives it)."""
     path = Path(path)
     try:
         lines = path.read_text(encoding="utf-8").splitlines(keepends=True)
@@ -60,7 +61,7 @@ def read(path, identity: dict) -> list[dict]:
         header = None
     if not isinstance(header, dict) or header.get("kind") != KIND:
         raise EpisodeLogError(f"{path}: not an episode log of evaluate.py")
-    if header.get("run") != json.loads(json.dumps(identity)):
+    if header.get("run") != identity:  # run_identity gives it in its JSON form
         raise EpisodeLogError(
             f"{path}: written by another evaluation (its scenes, settings, replicas or policies "
             "differ); remove it or run without --resume"

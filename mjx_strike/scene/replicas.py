@@ -18,9 +18,8 @@ import math
 
 import numpy as np
 
-from mjx_strike.envs.mujoco_twin import ObjectDefaults
 from mjx_strike.scene import schema as scene_lib
-from mjx_strike.scene.schema import Scene, SceneError
+from mjx_strike.scene.schema import ObjectDefaults, Scene, SceneError
 
 # Perturbations drawn again when one makes the scene invalid (objects touching, say).
 _MAX_DRAWS = 100

@@ -153,6 +153,16 @@ class Obstacle:
 
 
 @dataclass(frozen=True)
+class ObjectDefaults:
+    """Physical parameters a scene may leave out: the authors' friction 1.1 and 0.1 kg obstacles,
+    and the model file's 0.2 kg target."""
+
+    friction: float = 1.1
+    target_mass: float = 0.2
+    obstacle_mass: float = 0.1
+
+
+@dataclass(frozen=True)
 class Scene:
     name: str
     target_size: tuple[float, float, float]
