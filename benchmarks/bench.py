@@ -1,27 +1,37 @@
-"""Throughput of the push-by-strike environment against raw batched ``mjx.step``.
+"""Throughput of the push-by-strike environment against raw batched ``mjx.step``, for each MJX
+implementation.
 
-For each task and batch size: compile time of a jitted rollout, strikes/s and physics steps/s of a
-random policy through ``mjx_strike.envs.rollout``, and raw ``mjx.step`` steps/s of the same models and
-batch in the same run (driving the same strike motion, and with everything at rest), with the
-ratios. Prints a table and writes JSON.
+For each implementation, task and batch size: compile time of a jitted rollout, strikes/s and
+physics steps/s of a random policy through ``mjx_strike.envs.rollout``, and raw ``mjx.step``
+steps/s of the same models and batch in the same run (driving the same strike motion, and with
+everything at rest), with the ratios. The implementations run one after the other in one process
+on one device. Prints a table (with Warp's speed-up over JAX where both ran) and writes the
+results, the command, the device and the package versions to --out.
 
-    python benchmarks/bench.py --num-envs 2048 8192 32768 --out bench.json
+    python benchmarks/bench.py --impl jax warp --num-envs 2048 8192 32768 --out bench.json
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
 import json
-import os
+import platform
 import sys
 import time
 
 import jax
 
 from mjx_strike import EnvConfig, StrikeEnv, random_policy, rollout
-from mjx_strike.sim.mjx_backend import mjx
+from mjx_strike.envs.wrappers import vmap_with_axes
+from mjx_strike.files import atomic_path, check_writable
+from mjx_strike.sim.mjx_backend import IMPLS, check_impl, data_batch_axes, mjx
 
 jax.config.update("jax_default_matmul_precision", "highest")
+
+CASES = ("lowlevel", "global-nomap", "global")
+PACKAGES = ("jax", "jaxlib", "mujoco", "mujoco-mjx", "warp-lang", "numpy")
+EXIT_USAGE = 2
 
 
 def time_call(fn, *args, repeats=3):
@@ -33,8 +43,9 @@ def time_call(fn, *args, repeats=3):
     return best
 
 
-def bench_one(task, render, num_envs, strikes):
-    env = StrikeEnv(EnvConfig(task=task, render_heightmap=render))
+def bench_one(impl, case, num_envs, strikes):
+    task = "lowlevel" if case == "lowlevel" else "global"
+    env = StrikeEnv(EnvConfig(task=task, render_heightmap=case == "global", impl=impl))
     policy = random_policy(env.num_actions)
     keys = jax.random.split(jax.random.PRNGKey(0), num_envs)
     state = jax.jit(env.reset)(keys)
@@ -57,44 +68,44 @@ def bench_one(task, render, num_envs, strikes):
     # shows what pushing costs the solver.
     substeps = strikes * env.substeps_per_strike
     actions = jax.random.randint(jax.random.PRNGKey(3), (num_envs,), 0, env.num_actions)
+    data_axes = data_batch_axes(state.data)
 
-    @jax.jit
-    def strike_inputs(state, actions):
-        data, commands, _, _ = jax.vmap(env.strike_commands)(state.params, state.data, actions)
-        return data, commands
+    def commands(params, data, action):
+        data, ctrls, _, _ = env.strike_commands(params, data, action)
+        return data, ctrls
 
-    start_data, commands = strike_inputs(state, actions)
+    start_data, ctrls = jax.jit(vmap_with_axes(commands, (0, data_axes, 0), (data_axes, 0)))(
+        state.params, state.data, actions
+    )
 
-    @jax.jit
-    def raw_strike(params, data, commands):
-        def one(params, data, commands):
-            model = env.model_for(params)
-            body = lambda d, c: (mjx.step(model, d.replace(ctrl=c)), None)
-            return jax.lax.scan(body, data, commands)[0].qpos
+    def strike_motion(params, data, ctrls):
+        model = env.model_for(params)
+        body = lambda d, c: (mjx.step(model, d.replace(ctrl=c)), None)
+        return jax.lax.scan(body, data, ctrls)[0].qpos
 
-        return jax.vmap(one)(params, data, commands)
+    def at_rest(params, data):
+        model = env.model_for(params)
+        body = lambda d, _: (mjx.step(model, d), None)
+        return jax.lax.scan(body, data, None, length=substeps)[0].qpos
 
-    @jax.jit
-    def raw_rest(params, data):
-        def one(params, data):
-            model = env.model_for(params)
-            body = lambda d, _: (mjx.step(model, d), None)
-            return jax.lax.scan(body, data, None, length=substeps)[0].qpos
-
-        return jax.vmap(one)(params, data)
-
-    raw_strike.lower(state.params, start_data, commands).compile()
-    raw_rest.lower(state.params, state.data).compile()
-    strike_s = time_call(raw_strike, state.params, start_data, commands)
-    raw_per_s = num_envs * env.substeps_per_strike / strike_s
+    raw_strike = jax.jit(vmap_with_axes(strike_motion, (0, data_axes, 0), 0))
+    raw_rest = jax.jit(vmap_with_axes(at_rest, (0, data_axes), 0))
+    start = time.perf_counter()
+    raw_strike = raw_strike.lower(state.params, start_data, ctrls).compile()
+    raw_compile_s = time.perf_counter() - start
+    raw_rest = raw_rest.lower(state.params, state.data).compile()
+    raw_per_s = num_envs * env.substeps_per_strike / time_call(raw_strike, state.params, start_data, ctrls)
     rest_per_s = num_envs * substeps / time_call(raw_rest, state.params, state.data)
     return {
+        "impl": impl,
+        "case": case,
         "task": task,
-        "heightmap": render,
+        "heightmap": case == "global",
         "num_envs": num_envs,
         "strikes": strikes,
         "substeps_per_strike": env.substeps_per_strike,
         "compile_s": compile_s,
+        "raw_compile_s": raw_compile_s,
         "rollout_s": seconds,
         "strikes_per_s": strikes_per_s,
         "physics_steps_per_s": physics_per_s,
@@ -106,46 +117,76 @@ def bench_one(task, render, num_envs, strikes):
     }
 
 
+def package_versions() -> dict:
+    versions = {}
+    for name in PACKAGES:
+        try:
+            versions[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            versions[name] = None
+    return versions
+
+
+def format_table(results) -> str:
+    lines = [
+        f"{'impl':5s} {'case':13s} {'envs':>6s} {'compile s':>9s} {'strikes/s':>10s} {'phys/s':>11s} "
+        f"{'raw/s':>11s} {'ratio':>5s} {'rest/s':>11s} {'ms/step':>7s} {'vs jax':>6s}"
+    ]
+    jax_rate = {(r["case"], r["num_envs"]): r["strikes_per_s"] for r in results if r["impl"] == "jax"}
+    for r in results:
+        base = jax_rate.get((r["case"], r["num_envs"]))
+        speedup = f"{r['strikes_per_s'] / base:5.1f}x" if base and r["impl"] != "jax" else "     -"
+        lines.append(
+            f"{r['impl']:5s} {r['case']:13s} {r['num_envs']:6d} {r['compile_s']:9.1f} {r['strikes_per_s']:10.0f} "
+            f"{r['physics_steps_per_s']:11.0f} {r['raw_physics_steps_per_s']:11.0f} {r['ratio_to_raw']:5.2f} "
+            f"{r['raw_at_rest_physics_steps_per_s']:11.0f} {r['ms_per_batched_physics_step']:7.2f} {speedup}"
+        )
+    return "\n".join(lines)
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--impl", nargs="+", default=["jax"], choices=IMPLS, help="MJX implementations to time")
     parser.add_argument("--num-envs", type=int, nargs="+", default=[2048, 8192, 32768])
     parser.add_argument("--strikes", type=int, default=4, help="strikes per timed rollout")
-    parser.add_argument(
-        "--cases",
-        nargs="+",
-        default=["lowlevel", "global-nomap", "global"],
-        choices=["lowlevel", "global-nomap", "global"],
-    )
-    parser.add_argument("--out", default=None, help="JSON file for the results")
-    args = parser.parse_args(argv)
-    if min(args.num_envs) < 1 or args.strikes < 1:
-        parser.error("--num-envs and --strikes must be positive")
-    results = []
+    parser.add_argument("--cases", nargs="+", default=list(CASES), choices=CASES)
+    parser.add_argument("--out", default=None, help="JSON file for the results, rewritten after every row")
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exit_request:
+        return exit_request.code
+    try:
+        if min(args.num_envs) < 1 or args.strikes < 1:
+            raise ValueError("--num-envs and --strikes must be positive")
+        for impl in args.impl:
+            check_impl(impl)
+        if args.out:
+            check_writable(args.out)
+    except (ValueError, OSError) as error:
+        print(f"bench.py: error: {error}", file=sys.stderr)
+        return EXIT_USAGE
     device = jax.devices()[0]
-    for case in args.cases:
-        task = "lowlevel" if case == "lowlevel" else "global"
-        for n in args.num_envs:
-            row = bench_one(task, case == "global", n, args.strikes)
-            row["device"] = device.device_kind
-            results.append(row)
-            print(json.dumps(row), flush=True)
-            if args.out:
-                tmp = args.out + ".tmp"
-                with open(tmp, "w") as f:
-                    json.dump({"device": device.device_kind, "results": results}, f, indent=1)
-                os.replace(tmp, args.out)
-    print(
-        f"\n{'case':14s} {'envs':>6s} {'compile s':>9s} {'strikes/s':>10s} {'phys/s':>10s} "
-        f"{'raw/s':>10s} {'ratio':>6s} {'rest/s':>10s} {'ratio':>6s} {'ms/step':>7s}"
-    )
-    for r in results:
-        case = r["task"] + ("" if r["task"] == "lowlevel" or r["heightmap"] else "-nomap")
-        print(
-            f"{case:14s} {r['num_envs']:6d} {r['compile_s']:9.1f} {r['strikes_per_s']:10.0f} "
-            f"{r['physics_steps_per_s']:10.0f} {r['raw_physics_steps_per_s']:10.0f} {r['ratio_to_raw']:6.2f} "
-            f"{r['raw_at_rest_physics_steps_per_s']:10.0f} {r['ratio_to_raw_at_rest']:6.2f} "
-            f"{r['ms_per_batched_physics_step']:7.2f}"
-        )
+    header = {
+        "command": "python benchmarks/bench.py " + " ".join(sys.argv[1:] if argv is None else argv),
+        "device": device.device_kind,
+        "platform": device.platform,
+        "host": platform.processor() or platform.machine(),
+        "versions": package_versions(),
+    }
+    results = []
+    for impl in args.impl:
+        for case in args.cases:
+            for n in args.num_envs:
+                row = bench_one(impl, case, n, args.strikes)
+                row["device"] = device.device_kind
+                results.append(row)
+                print(json.dumps(row), flush=True)
+                if args.out:
+                    with atomic_path(args.out) as tmp:
+                        tmp.write_text(json.dumps({**header, "results": results}, indent=1) + "\n")
+    print(f"\n{header['device']} ({header['platform']}); {header['command']}")
+    print(format_table(results))
+    return 0
 
 
 if __name__ == "__main__":

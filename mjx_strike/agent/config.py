@@ -8,6 +8,7 @@ import math
 
 from mjx_strike.agent import dqn, networks
 from mjx_strike.envs.strike_env import EnvConfig
+from mjx_strike.sim.mjx_backend import check_impl
 
 # Strike budgets of the paper's training runs, drawn on learning curves for comparison.
 PAPER_BUDGET_STRIKES = {"lowlevel": 5350, "global": 183_000}
@@ -43,6 +44,8 @@ class TrainConfig:
     network_matmul_precision: str = "tensorfloat32"
     # Devices the environments, the replay buffer and every batch are split over.
     devices: int = 1
+    # MJX's physics implementation (EnvConfig.impl).
+    impl: str = EnvConfig.impl
     dqn: dqn.DQNConfig = dqn.DQNConfig()
 
     @property
@@ -60,6 +63,7 @@ class TrainConfig:
             max_strikes=self.max_strikes,
             collision_penalty_scale=self.collision_penalty,
             render_heightmap=False,
+            impl=self.impl,
         )
 
     def validate(self) -> None:
@@ -135,6 +139,7 @@ class TrainConfig:
         if d.epsilon_decay_steps < 0:
             raise ValueError(f"epsilon decay must be >= 0 strikes, got {d.epsilon_decay_steps}")
         self.env_config().validate()
+        check_impl(self.impl)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -196,6 +201,7 @@ SETTINGS = (
     ("--epsilon-start", "dqn.epsilon_start", float, "exploration rate at the start"),
     ("--epsilon-end", "dqn.epsilon_end", float, "exploration rate after the decay"),
     ("--epsilon-decay-strikes", "dqn.epsilon_decay_steps", int, "training strikes of the linear epsilon decay"),
+    ("--impl", "impl", str, "MJX physics implementation: 'jax' (any device) or 'warp' (MuJoCo Warp, optional)"),
     (
         "--network-matmul-precision",
         "network_matmul_precision",

@@ -23,9 +23,15 @@ def make_mesh(devices: int) -> Mesh:
     return Mesh(jax.devices()[:devices], (DEVICE_AXIS,))
 
 
-def split(tree):
-    """Specs splitting every leaf of ``tree`` along its leading axis over the devices."""
-    return jax.tree.map(lambda _: P(DEVICE_AXIS), tree)
+def split(tree, axes=None):
+    """Specs splitting every leaf of ``tree`` along its leading axis over the devices; with
+    ``axes`` (``tree``'s structure, a batch axis per leaf), leaves whose axis is None are
+    replicated."""
+    if axes is None:
+        return jax.tree.map(lambda _: P(DEVICE_AXIS), tree)
+    treedef = jax.tree.structure(tree)
+    axes = jax.tree.leaves(axes, is_leaf=lambda x: x is None)
+    return jax.tree.unflatten(treedef, [P() if axis is None else P(DEVICE_AXIS) for axis in axes])
 
 
 def replicated(tree):

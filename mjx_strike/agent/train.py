@@ -113,20 +113,12 @@ def policy_variables(state: TrainerState) -> dict:
     return dqn.online_variables(state.learner)
 
 
-def _concat(a, b):
-    return jax.tree.map(lambda x, y: jnp.concatenate([x, y]), a, b)
-
-
-def _split(tree, n):
-    return jax.tree.map(lambda x: x[:n], tree), jax.tree.map(lambda x: x[n:], tree)
-
-
-def _state_specs(shapes: TrainerState) -> TrainerState:
+def _state_specs(shapes: TrainerState, env: StrikeEnv) -> TrainerState:
     """How a TrainerState lies on the mesh: environments and replay data split over the devices,
-    everything else replicated."""
+    everything else (the physics buffers a batch of environments shares included) replicated."""
     return TrainerState(
-        env_state=sharding.split(shapes.env_state),
-        eval_start=sharding.split(shapes.eval_start),
+        env_state=sharding.split(shapes.env_state, env.state_axes(shapes.env_state)),
+        eval_start=sharding.split(shapes.eval_start, env.state_axes(shapes.eval_start)),
         learner=sharding.replicated(shapes.learner),
         buffer=replay.ReplayBuffer(data=sharding.split(shapes.buffer.data), insert_index=P(), size=P()),
         key=P(),
@@ -249,7 +241,7 @@ def make_train(config: TrainConfig) -> TrainFunctions:
                 jax.random.split(jax.random.PRNGKey(config.eval_seed), config.eval_episodes),
             ]
         )
-        env_state, eval_start = _split(env.reset(keys), config.num_envs)
+        env_state, eval_start = env.split(env.reset(keys), config.num_envs)
         learner = dqn.create_train_state(networks.init_network(config.agent, network_key), config.dqn)
         example_item = Transition.example_replay_item(jax.tree.map(lambda x: x[0], env_state.obs))
         return TrainerState(
@@ -277,8 +269,8 @@ def make_train(config: TrainConfig) -> TrainFunctions:
                 env_state, eval_state, tracker = carry
                 actions = dqn.epsilon_greedy(step_key, q_values(variables, env_state.obs), epsilon)
                 eval_actions = jnp.argmax(q_values(eval_variables, eval_state.obs), axis=-1).astype(jnp.int32)
-                stepped = env.step(_concat(env_state, eval_state), jnp.concatenate([actions, eval_actions]))
-                next_env_state, next_eval_state = _split(stepped, local_envs)
+                stepped = env.step(env.concat(env_state, eval_state), jnp.concatenate([actions, eval_actions]))
+                next_env_state, next_eval_state = env.split(stepped, local_envs)
                 item = Transition.of_strike(env_state, actions, next_env_state).replay_item()
                 done = next_env_state.done
                 # The step has already reset finished episodes' returns: add this strike's reward
@@ -346,7 +338,7 @@ def make_train(config: TrainConfig) -> TrainFunctions:
         run_chunk = jax.jit(chunk)
         traced_chunk = chunk
     else:
-        specs = _state_specs(state_shapes)
+        specs = _state_specs(state_shapes, env)
         state_shardings = sharding.named_shardings(mesh, specs)
         metric_shardings = NamedSharding(mesh, P())
         init = jax.jit(init_state, out_shardings=state_shardings, compiler_options=ONE_SHOT_COMPILER_OPTIONS)

@@ -29,7 +29,7 @@ from mjx_strike.envs import observation
 from mjx_strike.envs.wrappers import AutoReset, Batched
 from mjx_strike.scene.schema import OBSTACLE_SIZE_RANGES, TARGET_SIZE_RANGES
 from mjx_strike.sim import model as model_lib
-from mjx_strike.sim.mjx_backend import mjx
+from mjx_strike.sim.mjx_backend import IMPLS, check_impl, data_batch_axes, mjx, quiet_line_search
 
 
 @dataclasses.dataclass(frozen=True)
@@ -57,11 +57,16 @@ class EnvConfig:
     # Targets start this far inside the table edge so a first strike cannot push them off.
     start_margin: float = 0.05
     render_heightmap: bool = True
+    # MJX's physics implementation: "jax" runs on every JAX device; "warp" (MuJoCo Warp, an
+    # optional install) is faster on NVIDIA GPUs and simulates cylinders as true cylinders.
+    impl: str = "jax"
     strike: strike_lib.StrikeConfig = strike_lib.StrikeConfig()
 
     def validate(self) -> None:
         if self.task not in TASKS:
             raise ValueError(f"EnvConfig.task must be one of {TASKS}, got {self.task!r}")
+        if self.impl not in IMPLS:
+            raise ValueError(f"EnvConfig.impl must be one of {IMPLS}, got {self.impl!r}")
         if self.max_strikes < 1:
             raise ValueError(f"EnvConfig.max_strikes must be >= 1, got {self.max_strikes}")
         if not self.goal_threshold > 0:
@@ -102,12 +107,22 @@ class StrikeTask:
 
     def __init__(self, config: EnvConfig = EnvConfig()):
         config.validate()
+        check_impl(config.impl)
         self.config = config
         self.with_obstacles = config.task == GLOBAL
-        self.mj_model = model_lib.tip_model(with_obstacles=self.with_obstacles)
+        warp = config.impl == "warp"
+        self.mj_model = model_lib.tip_model(with_obstacles=self.with_obstacles, primitive_cylinders=warp)
         self.index = model_lib.ModelIndex.of(self.mj_model)
-        self.mjx_model = mjx.put_model(self.mj_model)
-        self.nominal_meshes = model_lib.nominal_cylinder_meshes(self.mjx_model, self.index)
+        self.mjx_model = mjx.put_model(self.mj_model, impl=config.impl)
+        if warp:
+            self.mjx_model = quiet_line_search(self.mjx_model)
+        self.nominal_meshes = None if warp else model_lib.nominal_cylinder_meshes(self.mjx_model, self.index)
+        # MJX-Warp allocates contacts and constraint rows up front: twice what MJX-JAX's static
+        # collision pairs can produce at most (a true cylinder may touch a box at more points than
+        # the prism does).
+        jax_data = mjx.make_data(model_lib.tip_model(with_obstacles=self.with_obstacles))
+        self.contacts_per_env = 2 * int(jax_data._impl.contact.dist.shape[0])
+        self.constraints_per_env = 2 * int(jax_data._impl.efc_J.shape[0])
         self.timestep = float(self.mj_model.opt.timestep)
         self.stroke_substeps = config.strike.stroke_substeps(self.timestep)
         self.settle_substeps = config.strike.settle_substeps(self.timestep)
@@ -206,8 +221,12 @@ class StrikeTask:
     def model_for(self, params):
         return model_lib.apply_params_mjx(self.mjx_model, self.index, params, self.nominal_meshes)
 
-    def place(self, params, target_pose, obstacle_poses) -> mjx.Data:
-        """Fresh physics data with the objects resting at the given poses and the tip at home."""
+    def place(self, params, target_pose, obstacle_poses, num_worlds: int = 1) -> mjx.Data:
+        """Fresh physics data with the objects resting at the given poses and the tip at home.
+
+        ``num_worlds`` is the size of the batch this environment will be stepped in: MJX-Warp's
+        contact buffers are shared by the batch (see :meth:`batch_axes`).
+        """
         idx = self.index
         qpos = jnp.asarray(self.mj_model.qpos0, jnp.float32)
         qpos = qpos.at[idx.target_qpos : idx.target_qpos + 7].set(
@@ -220,7 +239,16 @@ class StrikeTask:
         home = jnp.asarray(model_lib.TIP_HOME) - jnp.asarray(self.mj_model.body("tip_body").pos)
         qpos = qpos.at[jnp.asarray(idx.drive_qpos)].set(home)
         # No forward pass needed: observations read qpos, and mjx.step starts with one.
-        return mjx.make_data(self.mj_model).replace(qpos=qpos, ctrl=home)
+        if self.config.impl == "warp":
+            data = mjx.make_data(
+                self.mj_model,
+                impl="warp",
+                naconmax=num_worlds * self.contacts_per_env,
+                njmax=self.constraints_per_env,
+            )
+        else:
+            data = mjx.make_data(self.mj_model)
+        return data.replace(qpos=qpos, ctrl=home)
 
     def _tip_offset(self):
         return jnp.asarray(self.mj_model.body("tip_body").pos, jnp.float32)
@@ -300,11 +328,12 @@ class StrikeTask:
     heightmap = staticmethod(observation.heightmap)
 
     # ----------------------------------------------------------------------- reset and step
-    def reset(self, key) -> State:
+    def reset(self, key, num_worlds: int = 1) -> State:
+        """A fresh episode; ``num_worlds`` as in :meth:`place`."""
         key, params_key, layout_key = jax.random.split(key, 3)
         params = self.sample_params(params_key)
         target, obstacles, goal = self.sample_layout(layout_key, params)
-        data = self.place(params, target, obstacles)
+        data = self.place(params, target, obstacles, num_worlds)
         obs = self.observe(data, params, goal)
         zero = jnp.zeros(())
         false = jnp.zeros((), bool)
@@ -337,6 +366,17 @@ class StrikeTask:
                 "nonfinite_count": jnp.zeros((), jnp.int32),
             },
         )
+
+    def batch_axes(self, state: State) -> State:
+        """The vmap axes of a batch of states: 0 everywhere except the physics buffers that the
+        batch shares (None; MJX-Warp only)."""
+        return jax.tree.map(lambda _: 0, state).replace(data=data_batch_axes(state.data))
+
+    def num_worlds(self, state: State) -> int:
+        """How many environments share ``state``'s physics buffers (1 for MJX-JAX)."""
+        if self.config.impl != "warp":
+            return 1
+        return state.data._impl.naconmax // self.contacts_per_env
 
     def step(self, state: State, action) -> State:
         """One strike. A finished episode is not reset here (``wrappers.AutoReset`` does that);

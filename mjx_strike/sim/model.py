@@ -14,6 +14,8 @@ are not fixed in the file: :class:`ObjectParams` carries them per environment, a
 16-sided prism (the cylinder, legal in MJX where box-cylinder pairs are not); the geom a scene does
 not use is parked ``park_height(slot)`` above its body: far from anything it could touch, and a
 metre apart between slots so that two parked geoms never meet when their obstacles are close.
+MJX's Warp implementation collides boxes with cylinders, so :func:`tip_model` can also swap the
+prisms for true cylinder geoms (``primitive_cylinders=True``).
 """
 
 from __future__ import annotations
@@ -66,6 +68,15 @@ def load_spec(path: str | Path = MODEL_PATH) -> mujoco.MjSpec:
     return mujoco.MjSpec.from_file(str(path))
 
 
+def _use_primitive_cylinders(spec: mujoco.MjSpec) -> None:
+    for name in OBSTACLE_BODIES:
+        geom = spec.geom(f"{name}_cylinder")
+        geom.type = mujoco.mjtGeom.mjGEOM_CYLINDER
+        geom.meshname = ""
+        geom.size = [NOMINAL_CYLINDER[0], NOMINAL_CYLINDER[1] / 2, 0.0]
+        spec.delete(spec.mesh(f"{name}_cylinder_mesh"))
+
+
 def _drop_obstacles(spec: mujoco.MjSpec) -> None:
     for name in OBSTACLE_BODIES:
         spec.delete(spec.body(name))
@@ -86,10 +97,19 @@ def full_model(
 
 
 def tip_model(
-    with_obstacles: bool = True, params: ObjectParams | None = None, path=MODEL_PATH
+    with_obstacles: bool = True,
+    params: ObjectParams | None = None,
+    path=MODEL_PATH,
+    primitive_cylinders: bool = False,
 ) -> mujoco.MjModel:
-    """The reduced model for MJX: the striking sphere on slide joints instead of the arm."""
+    """The reduced model for MJX: the striking sphere on slide joints instead of the arm.
+
+    ``primitive_cylinders`` replaces each 16-sided prism by a cylinder geom of the same nominal
+    size (for MJX-Warp; MJX-JAX cannot collide a box with a cylinder).
+    """
     spec = load_spec(path)
+    if primitive_cylinders and with_obstacles:
+        _use_primitive_cylinders(spec)
     flange_tip = spec.geom("tip_geom")
     tip_props = dict(
         size=np.array(flange_tip.size),
@@ -136,6 +156,7 @@ class ModelIndex:
     obstacle_bodies: tuple[int, ...]
     obstacle_box_geoms: tuple[int, ...]
     obstacle_cylinder_geoms: tuple[int, ...]
+    # Empty where the cylinders are primitive geoms rather than prisms.
     obstacle_meshes: tuple[int, ...]
     # MuJoCo re-aligns a mesh with its principal axes: for each slot, which body axis each of
     # the prism's mesh-frame axes lies along, so a size in body axes can scale mesh vertices.
@@ -151,6 +172,10 @@ class ModelIndex:
     def num_obstacles(self) -> int:
         return len(self.obstacle_bodies)
 
+    @property
+    def primitive_cylinders(self) -> bool:
+        return self.num_obstacles > 0 and not self.obstacle_meshes
+
     @staticmethod
     def of(model: mujoco.MjModel) -> ModelIndex:
         def joint(name):
@@ -160,6 +185,7 @@ class ModelIndex:
         drive = TIP_JOINTS if _has_joint(model, TIP_JOINTS[0]) else ARM_JOINTS
         box_geoms = tuple(model.geom(f"{n}_box").id for n in slots)
         cyl_geoms = tuple(model.geom(f"{n}_cylinder").id for n in slots)
+        prism_geoms = tuple(g for g in cyl_geoms if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH)
         return ModelIndex(
             target_qpos=int(joint("target_joint").qposadr[0]),
             target_qvel=int(joint("target_joint").dofadr[0]),
@@ -170,8 +196,8 @@ class ModelIndex:
             obstacle_bodies=tuple(model.body(n).id for n in slots),
             obstacle_box_geoms=box_geoms,
             obstacle_cylinder_geoms=cyl_geoms,
-            obstacle_meshes=tuple(int(model.geom_dataid[g]) for g in cyl_geoms),
-            cylinder_mesh_axes=tuple(_mesh_axes(model, g) for g in cyl_geoms),
+            obstacle_meshes=tuple(int(model.geom_dataid[g]) for g in prism_geoms),
+            cylinder_mesh_axes=tuple(_mesh_axes(model, g) for g in prism_geoms),
             object_geoms=(model.geom("target_geom").id,) + box_geoms + cyl_geoms,
             tip_site=model.site("tip").id,
             tip_geom=model.geom("tip_geom").id,
@@ -248,9 +274,12 @@ def _object_geometry(params: ObjectParams, xp):
         [radius / NOMINAL_CYLINDER[0], radius / NOMINAL_CYLINDER[0], height / NOMINAL_CYLINDER[1]],
         -1,
     )
+    half_cyl = xp.stack([radius, radius, height / 2], -1)
     return dict(
         half_target=half_target,
         half_box=half_box,
+        half_cyl=half_cyl,
+        cyl_size=xp.stack([radius, height / 2, 0.0 * radius], -1),
         box_pos=box_pos,
         cyl_pos=cyl_pos,
         target_inertia=box_inertia(params.target_mass, params.target_size),
@@ -266,7 +295,8 @@ def apply_params_mjx(mx, index: ModelIndex, params: ObjectParams, nominal_meshes
 
     ``nominal_meshes`` are the cylinder prisms' convex hulls of the unmodified model (from
     :func:`nominal_cylinder_meshes`), rescaled here to each obstacle's radius and height; a
-    prism scaled equally in x and y keeps its face normals, so only the vertices change.
+    prism scaled equally in x and y keeps its face normals, so only the vertices change. A model
+    with primitive cylinders gets their sizes written instead.
     """
     g = _object_geometry(params, jnp)
     geom_size = mx.geom_size.at[index.target_geom].set(g["half_target"])
@@ -274,12 +304,19 @@ def apply_params_mjx(mx, index: ModelIndex, params: ObjectParams, nominal_meshes
     geom_rbound = mx.geom_rbound.at[index.target_geom].set(jnp.linalg.norm(g["half_target"]))
     body_mass = mx.body_mass.at[index.target_body].set(params.target_mass)
     body_inertia = mx.body_inertia.at[index.target_body].set(g["target_inertia"])
+    # Local bounding boxes (centre, half extents): MJX-Warp's broad phase reads them, MJX-JAX not.
+    aabb_shape = mx.geom_aabb.shape
+    aabb = mx.geom_aabb.reshape(-1, 2, 3).at[index.target_geom, 1].set(g["half_target"])
     for i, (body, box, cyl) in enumerate(
         zip(index.obstacle_bodies, index.obstacle_box_geoms, index.obstacle_cylinder_geoms)
     ):
         geom_size = geom_size.at[box].set(g["half_box"][i])
         geom_pos = geom_pos.at[box].set(g["box_pos"][i]).at[cyl].set(g["cyl_pos"][i])
         geom_rbound = geom_rbound.at[box].set(g["box_rbound"][i]).at[cyl].set(g["cyl_rbound"][i])
+        aabb = aabb.at[box, 1].set(g["half_box"][i])
+        if index.primitive_cylinders:
+            geom_size = geom_size.at[cyl].set(g["cyl_size"][i])
+            aabb = aabb.at[cyl, 1].set(g["half_cyl"][i])
         body_mass = body_mass.at[body].set(params.obstacle_mass[i])
         body_inertia = body_inertia.at[body].set(g["obstacle_inertia"][i])
     objects = jnp.asarray(index.object_geoms)
@@ -289,11 +326,12 @@ def apply_params_mjx(mx, index: ModelIndex, params: ObjectParams, nominal_meshes
         "geom_size": geom_size,
         "geom_pos": geom_pos,
         "geom_rbound": geom_rbound,
+        "geom_aabb": aabb.reshape(aabb_shape),
         "body_mass": body_mass,
         "body_inertia": body_inertia,
         "geom_friction": geom_friction,
     }
-    if nominal_meshes is not None and index.num_obstacles:
+    if nominal_meshes is not None and index.obstacle_meshes:
         meshes = list(mx._impl.mesh_convex)
         for i, mesh_id in enumerate(index.obstacle_meshes):
             nominal = nominal_meshes[i]
@@ -326,9 +364,13 @@ def write_params_spec(spec: mujoco.MjSpec, params: ObjectParams) -> None:
         body.mass, body.inertia = float(params.obstacle_mass[i]), g["obstacle_inertia"][i]
         spec.geom(f"{name}_box").size = g["half_box"][i]
         spec.geom(f"{name}_box").pos = g["box_pos"][i]
-        spec.geom(f"{name}_cylinder").pos = g["cyl_pos"][i]
-        mesh = spec.mesh(f"{name}_cylinder_mesh")
-        mesh.scale = np.array(mesh.scale) * g["cylinder_scale"][i]
+        cylinder = spec.geom(f"{name}_cylinder")
+        cylinder.pos = g["cyl_pos"][i]
+        if cylinder.type == mujoco.mjtGeom.mjGEOM_MESH:
+            mesh = spec.mesh(f"{name}_cylinder_mesh")
+            mesh.scale = np.array(mesh.scale) * g["cylinder_scale"][i]
+        else:
+            cylinder.size = g["cyl_size"][i]
     for geom in spec.geoms:
         if geom.classname.name == "object" or geom.name == "table":
             geom.friction = [float(params.friction), geom.friction[1], geom.friction[2]]
