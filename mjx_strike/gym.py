@@ -1,0 +1,229 @@
+"""Gymnasium environments over the plain-MuJoCo twin (the whole UR5 arm, one strike a step).
+
+``import mjx_strike.gym`` registers
+
+* ``mjx_strike/StrikeLowLevel-v0``: push the box to a goal up to 15 cm away on an empty table;
+  observations are the agents' 6-vector (x, y, yaw of the target, then of the goal);
+* ``mjx_strike/StrikeGlobal-v0``: reach a goal across the table past two obstacles; observations
+  are the global agent's dict (the vector, the objects' kinds, poses and sizes, the height map).
+
+Actions are the 16 strikes (``Discrete(16)``). ``reset(seed=...)`` draws a scene from the
+distribution the MJX environment trains on (sizes, masses, friction, layout; the same sampling
+code), or takes one from ``scene=`` (a :class:`~mjx_strike.scene.schema.Scene`, a list of them, or a
+scene file; one is drawn per reset, or named with ``options={"scene": name}``). ``terminated``
+marks the goal reached or the target off the table, ``truncated`` the strike limit, as in the MJX
+environment; ``info`` holds ``success``, ``out_of_bounds``, ``goal_distance``, the per-obstacle
+``obstacle_displacement`` (m), ``executed`` and ``status`` (why a strike was not executed).
+``render_mode="rgb_array"`` renders the side camera offscreen (an OpenGL backend is needed: set
+``MUJOCO_GL`` to ``egl`` or ``osmesa`` before MuJoCo is imported on a machine without a display).
+
+Needs the gym extra: ``pip install -e ".[gym]"``.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+try:
+    import gymnasium
+    from gymnasium import spaces
+except ImportError as error:  # pragma: no cover - exercised only without the extra
+    raise ImportError('mjx_strike.gym needs Gymnasium: pip install -e ".[gym]"') from error
+
+import jax
+
+from mjx_strike.core import strike as strike_lib
+from mjx_strike.core.heightmap import HEIGHTMAP_RESOLUTION
+from mjx_strike.core.shapes import ShapeKind
+from mjx_strike.core.tasks import GLOBAL, LOWLEVEL
+from mjx_strike.envs.mujoco_twin import MujocoStrikeEnv
+from mjx_strike.envs.strike_env import EnvConfig, StrikeTask
+from mjx_strike.scene.io import load_scenes
+from mjx_strike.scene.schema import Obstacle, Scene, SceneError, validate_scene
+from mjx_strike.sim import model as model_lib
+
+ENV_IDS = {LOWLEVEL: "mjx_strike/StrikeLowLevel-v0", GLOBAL: "mjx_strike/StrikeGlobal-v0"}
+# Draws of the training distribution tried for one valid scene before giving up.
+SCENE_DRAWS = 100
+# Bounds of the observation spaces: positions (m) and object sizes and heights (m).
+POSE_XY_BOUND = 1.0
+OBJECT_SIZE_BOUND = 0.5
+
+
+def sampled_scene(task: StrikeTask, key, name: str = "sampled") -> Scene:
+    """A scene drawn as the MJX environment draws its episodes (:meth:`StrikeTask.sample_params`
+    and :meth:`StrikeTask.sample_layout`): sizes, masses, friction and poses."""
+    params_key, layout_key = jax.random.split(key)
+    params = task.sample_params(params_key)
+    target, obstacles, goal = task.sample_layout(layout_key, params)
+    params, target, obstacles, goal = jax.tree.map(np.asarray, (params, target, obstacles, goal))
+    placed = []
+    for kind, size, pose, mass in zip(params.obstacle_kind, params.obstacle_size, obstacles, params.obstacle_mass):
+        if kind == ShapeKind.CYLINDER:
+            shape, size = "cylinder", (float(size[0]), float(size[2]))
+        else:
+            shape = "cube" if size[0] == size[1] else "cuboid"
+            size = tuple(float(s) for s in size)
+        placed.append(Obstacle(shape, size, tuple(float(p) for p in pose), float(mass)))
+    return Scene(
+        name=name,
+        target_size=tuple(float(s) for s in params.target_size),
+        target_pose=tuple(float(p) for p in target),
+        goal=tuple(float(g) for g in goal),
+        obstacles=tuple(placed),
+        friction=float(params.friction),
+        target_mass=float(params.target_mass),
+    )
+
+
+def _scenes_of(scene) -> list[Scene] | None:
+    if scene is None:
+        return None
+    if isinstance(scene, Scene):
+        return [scene]
+    if isinstance(scene, (str, os.PathLike)):
+        return load_scenes(Path(scene))
+    if isinstance(scene, Sequence) and scene and all(isinstance(s, Scene) for s in scene):
+        return list(scene)
+    raise TypeError(f"scene must be a Scene, a list of scenes or a scene file, got {type(scene).__name__}")
+
+
+class StrikeGymEnv(gymnasium.Env):
+    """One push-by-strike episode in plain MuJoCo as a Gymnasium environment (see the module
+    docstring). ``task`` is "lowlevel" or "global"; ``max_strikes`` the episode's strike limit."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
+
+    def __init__(
+        self,
+        task: str = LOWLEVEL,
+        scene=None,
+        render_mode: str | None = None,
+        max_strikes: int = EnvConfig.max_strikes,
+        width: int = 480,
+        height: int = 360,
+    ):
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.config = EnvConfig(task=task, max_strikes=max_strikes)
+        self.config.validate()
+        self.scenes = _scenes_of(scene)
+        if self.scenes is not None:
+            for each in self.scenes:
+                validate_scene(each)
+                if task == GLOBAL and len(each.obstacles) != model_lib.NUM_OBSTACLE_SLOTS:
+                    raise SceneError(
+                        f"scene {each.name!r}: the global task observes exactly "
+                        f"{model_lib.NUM_OBSTACLE_SLOTS} obstacles, the scene has {len(each.obstacles)}"
+                    )
+        self._sampler = StrikeTask(self.config)
+        self.render_mode, self.width, self.height = render_mode, width, height
+        self.action_space = spaces.Discrete(strike_lib.NUM_ACTIONS)
+        self.observation_space = self._observation_space(task)
+        self.twin: MujocoStrikeEnv | None = None
+        self._renderer = None
+
+    @staticmethod
+    def _observation_space(task: str) -> spaces.Space:
+        # Poses (x, y in metres, yaw in radians): a target struck off the 0.5 m table ends the
+        # episode near its edge, far inside these bounds.
+        pose_bounds = np.array([POSE_XY_BOUND, POSE_XY_BOUND, np.pi], np.float32)
+        vector = spaces.Box(-np.tile(pose_bounds, 2), np.tile(pose_bounds, 2), dtype=np.float32)
+        if task == LOWLEVEL:
+            return vector
+        objects = 1 + model_lib.NUM_OBSTACLE_SLOTS
+        poses = np.tile(pose_bounds, (objects, 1))
+        return spaces.Dict(
+            {
+                "vector": vector,
+                "object_kinds": spaces.Box(0, max(ShapeKind), (objects,), np.int32),
+                "object_poses": spaces.Box(-poses, poses, dtype=np.float32),
+                "object_sizes": spaces.Box(0.0, OBJECT_SIZE_BOUND, (objects, 3), np.float32),
+                "heightmap": spaces.Box(
+                    0.0, OBJECT_SIZE_BOUND, (HEIGHTMAP_RESOLUTION, HEIGHTMAP_RESOLUTION, 1), np.float32
+                ),
+            }
+        )
+
+    def _draw_scene(self, options) -> Scene:
+        if self.scenes is not None:
+            name = (options or {}).get("scene")
+            if name is None:
+                return self.scenes[int(self.np_random.integers(len(self.scenes)))]
+            for each in self.scenes:
+                if each.name == name:
+                    return each
+            raise KeyError(f"no scene named {name!r}; the scenes are {[s.name for s in self.scenes]}")
+        for _ in range(SCENE_DRAWS):
+            key = jax.random.PRNGKey(int(self.np_random.integers(2**31)))
+            drawn = sampled_scene(self._sampler, key)
+            try:
+                validate_scene(drawn)
+            except SceneError:
+                continue
+            return drawn
+        raise RuntimeError(f"no valid scene in {SCENE_DRAWS} draws of the training distribution")
+
+    def _observation(self):
+        obs = self.twin.observe()
+        if isinstance(obs, dict):
+            return {name: np.asarray(value, self.observation_space[name].dtype) for name, value in obs.items()}
+        return np.asarray(obs, np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        scene = self._draw_scene(options)
+        self.twin = MujocoStrikeEnv(scene, self.config)
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        target, _ = self.twin.object_poses()
+        return self._observation(), {"scene": scene, "goal_distance": float(np.linalg.norm(target[:2] - scene.goal[:2]))}
+
+    def step(self, action):
+        if self.twin is None:
+            raise RuntimeError("call reset() before step()")
+        if not self.action_space.contains(action):
+            raise ValueError(f"action must be an integer in [0, {strike_lib.NUM_ACTIONS}), got {action!r}")
+        outcome = self.twin.step(int(action))
+        terminated = bool(outcome.done)
+        truncated = self.twin.strikes >= self.config.max_strikes and not terminated
+        info = {
+            "success": bool(outcome.success),
+            "out_of_bounds": bool(outcome.out_of_bounds),
+            "goal_distance": float(outcome.goal_distance),
+            "obstacle_displacement": np.asarray(outcome.obstacle_displacement, float),
+            "executed": outcome.executed,
+            "status": outcome.status,
+        }
+        return self._observation(), float(outcome.reward), terminated, truncated, info
+
+    def render(self):
+        if self.render_mode != "rgb_array" or self.twin is None:
+            return None
+        import mujoco
+
+        if self._renderer is None:
+            try:
+                self._renderer = mujoco.Renderer(self.twin.model, self.height, self.width)
+            except Exception as error:
+                raise RuntimeError(
+                    f"cannot render: no OpenGL context ({error}); with no display, set MUJOCO_GL=egl or "
+                    f"MUJOCO_GL=osmesa before MuJoCo is imported (MUJOCO_GL is {os.environ.get('MUJOCO_GL')!r})"
+                ) from error
+        self._renderer.update_scene(self.twin.data, camera="side")
+        return self._renderer.render().copy()
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+for _task, _env_id in ENV_IDS.items():
+    if _env_id not in gymnasium.registry:
+        gymnasium.register(id=_env_id, entry_point="mjx_strike.gym:StrikeGymEnv", kwargs={"task": _task})
