@@ -182,7 +182,8 @@ class StrikeGymEnv(gymnasium.Env):
             self._renderer.close()
             self._renderer = None
         target, _ = self.twin.object_poses()
-        return self._observation(), {"scene": scene, "goal_distance": float(np.linalg.norm(target[:2] - scene.goal[:2]))}
+        distance = float(np.linalg.norm(target[:2] - np.asarray(scene.goal[:2])))
+        return self._observation(), {"scene": scene, "goal_distance": distance}
 
     def step(self, action):
         if self.twin is None:

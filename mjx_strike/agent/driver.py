@@ -260,6 +260,51 @@ def strike_budget_note(config: TrainConfig) -> str | None:
     )
 
 
+# Seconds of MJX-JAX training on a 2-core CPU (x86-64): per strike of one environment, acting
+# included (low-level: training chunks of 128 environments and 32 evaluation episodes; global:
+# 55 ms of physics at 64 environments plus the CNN choosing the action of the training and of
+# the evaluation environment), and per gradient step of a 256-transition batch (the global
+# agent's CNN reads 224 x 224 height maps: 9.8 s a step).
+CPU_SECONDS_PER_ENV_STRIKE = {"lowlevel": 4.6e-3, "global": 0.08}
+CPU_SECONDS_PER_GRADIENT_STEP = {"lowlevel": 2e-3, "global": 9.8}
+# A CPU run estimated to take longer than this is announced at its start.
+LONG_CPU_RUN_S = 1800.0
+
+
+def cpu_seconds_estimate(config: TrainConfig, strikes_done: int = 0) -> float:
+    """Roughly how long the rest of ``config``'s run takes on a 2-core CPU (see the constants
+    above; a faster CPU takes less): its environment strikes, the evaluation episodes stepped
+    beside them, and its gradient steps."""
+    chunks = max(0, config.num_chunks - strikes_done // config.strikes_per_chunk)
+    iterations = chunks * config.iterations_per_chunk
+    env_strikes = iterations * config.strikes_per_iteration * (config.num_envs + config.eval_episodes)
+    gradient_steps = iterations * config.gradient_steps * config.dqn.batch_size / 256
+    return (
+        env_strikes * CPU_SECONDS_PER_ENV_STRIKE[config.agent]
+        + gradient_steps * CPU_SECONDS_PER_GRADIENT_STEP[config.agent]
+    ) / config.devices
+
+
+def hours_and_minutes(seconds: float) -> str:
+    minutes = round(seconds / 60)
+    return f"{minutes // 60} h {minutes % 60:02d} min" if minutes >= 60 else f"{minutes} min"
+
+
+def cpu_time_note(config: TrainConfig, strikes_done: int = 0) -> str | None:
+    """A warning, on a CPU, for a run estimated to take more than half an hour."""
+    if jax.devices()[0].platform != "cpu":
+        return None
+    estimate = cpu_seconds_estimate(config, strikes_done)
+    if estimate <= LONG_CPU_RUN_S:
+        return None
+    return (
+        f"note: this runs on the CPU and will take about {hours_and_minutes(estimate)} on 2 cores "
+        f"({config.num_envs} environments, {config.total_strikes} strikes); a GPU trains it in minutes, "
+        "and fewer environments or strikes shorten it (the README's quick start trains the paper's "
+        "low-level budget in about 5 min)"
+    )
+
+
 def diverged(metrics) -> bool:
     """Whether a chunk left NaN or infinity in the networks or the optimiser, or made updates with
     a non-finite loss (a chunk without updates reports a NaN loss by design)."""
@@ -329,9 +374,10 @@ def run_training(
         f"{agent} agent on {config.devices} x {jax.devices()[0].device_kind}: {config.num_envs} environments, "
         f"{config.strikes_per_chunk} strikes per chunk, up to {config.total_strikes} strikes -> {paths['out']}"
     )
-    note = strike_budget_note(config)
-    if note:
-        log(note)
+    strikes_done = resumed.step * config.strikes_per_chunk if resumed else 0
+    for note in (strike_budget_note(config), cpu_time_note(config, strikes_done)):
+        if note:
+            log(note)
 
     state = None
     output_begun = False
