@@ -12,6 +12,9 @@ Writes into --out (default runs/AGENT):
   config.json           the training settings
   throughput.json       with --measure-rollout: training against rollout-only strikes/s
 
+With --tensorboard DIR the per-chunk metrics (evaluation success, loss, epsilon, strikes/s,
+wall-clock) are also written as TensorBoard event files into DIR, against strikes.
+
 Evaluation runs every chunk, on a fixed set of --eval-episodes episodes, greedy, first episode of
 each environment only. On --resume, settings not given on the command line come from the
 checkpoint. Impossible settings (a --seed outside [0, 2^32), an --out that cannot be written or
@@ -41,6 +44,7 @@ import jax
 from mjx_strike.agent import driver
 from mjx_strike.agent.config import SETTINGS, default_config, setting
 from mjx_strike.agent.networks import AGENTS
+from mjx_strike.files import check_writable
 
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
@@ -63,6 +67,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar (one line per chunk instead)")
     parser.add_argument(
+        "--tensorboard",
+        metavar="DIR",
+        help="also write the per-chunk metrics as TensorBoard event files into DIR (the tensorboard extra)",
+    )
+    parser.add_argument(
         "--devices",
         type=int,
         default=None,
@@ -80,16 +89,53 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def progress_reporter(plan: driver.RunPlan, no_progress: bool):
+# Per-chunk metrics sent to TensorBoard, by the names they are shown under.
+TENSORBOARD_SCALARS = {
+    "eval/success": "eval_success",
+    "train/loss": "loss",
+    "train/epsilon": "epsilon",
+    "speed/strikes_per_s": "strikes_per_s",
+    "time/wall_s": "wall_s",
+}
+
+
+def tensorboard_writer(directory: str):
+    """A TensorBoard event writer into ``directory``; UsageError where tensorboardX is missing or
+    the directory cannot be written."""
+    try:
+        from tensorboardX import SummaryWriter
+    except ImportError:
+        raise driver.UsageError(
+            '--tensorboard needs tensorboardX, which is not installed; install it with: pip install -e ".[tensorboard]"'
+        ) from None
+    try:
+        check_writable(Path(directory) / "events")
+    except OSError as error:
+        raise driver.UsageError(f"--tensorboard {directory} cannot be written: {error}") from None
+    return SummaryWriter(directory)
+
+
+def progress_reporter(plan: driver.RunPlan, no_progress: bool, tensorboard=None):
     """A progress bar (or, with --no-progress, one JSON line per chunk) as a ``progress_fn``, and
-    the function that closes it."""
+    the function that closes it; with ``tensorboard`` (a writer) each chunk's metrics also go there,
+    at its strike count."""
     from tqdm import tqdm
 
     config = plan.config
     total = config.num_chunks * config.strikes_per_chunk
     bar = tqdm(total=total, unit="strike", unit_scale=True, disable=no_progress, file=sys.stderr)
 
+    def close() -> None:
+        bar.close()
+        if tensorboard is not None:
+            tensorboard.close()
+
     def report(strikes: int, record: dict) -> None:
+        if tensorboard is not None:
+            for tag, name in TENSORBOARD_SCALARS.items():
+                if record.get(name) is not None:
+                    tensorboard.add_scalar(tag, record[name], strikes)
+            tensorboard.flush()
         bar.n = min(strikes, total)
         loss = record["loss"]
         bar.set_postfix(
@@ -103,7 +149,7 @@ def progress_reporter(plan: driver.RunPlan, no_progress: bool):
         if no_progress:
             print(json.dumps({k: record[k] for k in ("chunk", "strikes", "wall_s", "eval_success")}), file=sys.stderr)
 
-    return report, bar.close
+    return report, close
 
 
 def main(argv=None) -> int:
@@ -127,7 +173,8 @@ def main(argv=None) -> int:
                 devices=args.devices,
                 settings={field: value for field, value in settings.items() if value is not None},
             )
-            report, close = progress_reporter(plan, args.no_progress)
+            tensorboard = tensorboard_writer(args.tensorboard) if args.tensorboard else None
+            report, close = progress_reporter(plan, args.no_progress, tensorboard)
             run_scope.callback(close)
             result = driver.run_training(plan, report, args.measure_rollout, started_at)
         except (driver.UsageError, driver.TrainingStopped) as error:

@@ -528,3 +528,49 @@ def test_cli_stops_a_diverging_run_and_keeps_the_last_finite_checkpoint(cli, tra
     # No policy of NaN parameters, no record of the diverged chunk, nothing new at all.
     assert sorted(os.listdir(out)) == ["checkpoint", "metrics.jsonl"]
     assert snapshot(out) == before
+
+
+def read_tensorboard_scalars(directory):
+    """{tag: [(step, value)]} from the TensorBoard event files in ``directory`` (TFRecord framing:
+    length, its CRC, the event, its CRC)."""
+    import struct as binary
+
+    from tensorboardX.proto import event_pb2
+
+    scalars = {}
+    for path in sorted(directory.glob("events.out.tfevents.*")):
+        data = path.read_bytes()
+        offset = 0
+        while offset < len(data):
+            (length,) = binary.unpack("<Q", data[offset : offset + 8])
+            event = event_pb2.Event.FromString(data[offset + 12 : offset + 12 + length])
+            offset += 12 + length + 4
+            for value in event.summary.value:
+                scalars.setdefault(value.tag, []).append((event.step, value.simple_value))
+    return scalars
+
+
+def test_tensorboard_gets_every_chunks_metrics_against_strikes(tmp_path):
+    pytest.importorskip("tensorboardX", reason='tensorboardX is not installed (pip install -e ".[tensorboard]")')
+    import types
+
+    writer = train_cli.tensorboard_writer(str(tmp_path / "tb"))
+    report, close = train_cli.progress_reporter(types.SimpleNamespace(config=TINY), True, writer)
+    for chunk, (success, loss) in enumerate([(0.25, None), (0.5, 0.125)], start=1):
+        record = {"chunk": chunk, "strikes": 12 * chunk, "wall_s": 1.5 * chunk, "eval_success": success,
+                  "loss": loss, "epsilon": 1.0 / chunk, "strikes_per_s": 8.0}
+        report(12 * chunk, record)
+    close()
+    scalars = read_tensorboard_scalars(tmp_path / "tb")
+    assert scalars["eval/success"] == [(12, 0.25), (24, 0.5)]
+    assert scalars["train/loss"] == [(24, 0.125)]  # no loss before learning starts
+    assert scalars["train/epsilon"] == [(12, 1.0), (24, 0.5)]
+    assert [step for step, _ in scalars["speed/strikes_per_s"]] == [12, 24]
+
+
+def test_tensorboard_without_tensorboardx_exits_2_with_the_install_command(cli, tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "tensorboardX", None)
+    out = tmp_path / "run"
+    assert cli.main([*TINY_FLAGS, "--out", str(out), "--tensorboard", str(tmp_path / "tb")]) == 2
+    assert 'pip install -e ".[tensorboard]"' in capsys.readouterr().err
+    assert not out.exists()

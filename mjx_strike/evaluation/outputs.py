@@ -2,8 +2,9 @@
 before any episode runs, and writing them as one run's set.
 
 A results file ``D/NAME.json`` comes with its figure ``D/NAME.png``, one video per (scene,
-framework) asked for, ``D/NAME_SCENE_FRAMEWORK.mp4`` (``.gif`` without ffmpeg), and optionally
-the scenes evaluated, wherever asked. Scene names become safe file names, so nothing is written
+framework) asked for, ``D/NAME_SCENE_FRAMEWORK.mp4`` (``.gif`` without ffmpeg), where several
+frameworks ran the scene all of them side by side in ``D/NAME_SCENE.mp4``, and optionally the
+scenes evaluated, wherever asked. Scene names become safe file names, so nothing is written
 outside ``D``.
 """
 
@@ -32,6 +33,8 @@ class ResultFiles:
     results: Path
     videos: dict[tuple[str, str], Path]
     scenes: Path | None = None
+    # {scene name: the video of every framework's episode of it, side by side}
+    side_by_side: dict[str, Path] = dataclasses.field(default_factory=dict)
 
     @classmethod
     def beside(cls, results: Path, video_keys=(), scenes: Path | None = None) -> ResultFiles:
@@ -42,14 +45,21 @@ class ResultFiles:
             (name, framework): results.parent / f"{results.stem}_{safe_file_stem(name)}_{framework}.mp4"
             for name, framework in video_keys
         }
-        return cls(results, videos, None if scenes is None else Path(scenes))
+        names = [name for name, _ in video_keys]
+        side_by_side = {
+            name: results.parent / f"{results.stem}_{safe_file_stem(name)}.mp4"
+            for name in names
+            if names.count(name) > 1
+        }
+        return cls(results, videos, None if scenes is None else Path(scenes), side_by_side)
 
     @property
     def figure(self) -> Path:
         return self.results.with_suffix(".png")
 
     def all(self) -> list[Path]:
-        return [self.results, self.figure, *self.videos.values(), *([self.scenes] if self.scenes else [])]
+        extra = [*self.videos.values(), *self.side_by_side.values(), *([self.scenes] if self.scenes else [])]
+        return [self.results, self.figure, *extra]
 
 
 class OutputError(ValueError):
@@ -73,7 +83,9 @@ def write_results(files: ResultFiles, results: dict, scenes, recorders=None, par
     VideoRecorder}) and the scenes, under a lock on the results' directory, so that two runs
     writing the same results file leave one run's files. Returns the paths written."""
     from mjx_strike.evaluation.figures import draw_grid
+    from mjx_strike.evaluation.frameworks import FRAMEWORK_LABELS
     from mjx_strike.evaluation.report import write_json
+    from mjx_strike.evaluation.video import side_by_side
     from mjx_strike.scene.io import save_scenes
 
     with directory_lock(files.results.parent):
@@ -82,7 +94,11 @@ def write_results(files: ResultFiles, results: dict, scenes, recorders=None, par
             return [files.results]
         draw_grid(files.figure, scenes, results)
         written = [files.results, files.figure]
-        for key, recorder in (recorders or {}).items():
+        recorders = recorders or {}
+        for name, path in files.side_by_side.items():
+            panels = {FRAMEWORK_LABELS[f]: r for (scene, f), r in recorders.items() if scene == name}
+            written.append(side_by_side(panels).save(path))
+        for key, recorder in recorders.items():
             written.append(recorder.save(files.videos[key]))
     if files.scenes is not None:
         save_scenes(files.scenes, scenes)

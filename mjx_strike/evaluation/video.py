@@ -76,3 +76,29 @@ class VideoRecorder:
                     loop=0,
                 )
         return path
+
+
+def side_by_side(recorders: dict[str, VideoRecorder], scale: float = 0.6, strip: int = 16) -> VideoRecorder:
+    """One recording of several, frame by frame next to each other and shrunk by ``scale`` (to
+    keep the file small), each under its label (the keys of ``recorders``); a recording that
+    ends first holds its last frame."""
+    from PIL import Image, ImageDraw
+
+    recorders = {label: r for label, r in recorders.items() if r.frames}
+    if not recorders:
+        raise ValueError("no frames were recorded")
+    first = next(iter(recorders.values()))
+    width, height = round(first.width * scale), round(first.height * scale)
+    combined = VideoRecorder(width * len(recorders), height + strip, first.camera, first.every)
+    length = max(len(r.frames) for r in recorders.values())
+    for index in range(length):
+        panels = []
+        for label, recorder in recorders.items():
+            frame = Image.fromarray(recorder.frames[min(index, len(recorder.frames) - 1)]).resize((width, height))
+            panel = Image.new("RGB", (width, height + strip), "white")
+            panel.paste(frame, (0, strip))
+            ImageDraw.Draw(panel).text((6, 2), label, fill="black")
+            panels.append(np.asarray(panel))
+        combined.frames.append(np.concatenate(panels, axis=1))
+    return combined
+
