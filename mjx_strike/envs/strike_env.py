@@ -114,15 +114,15 @@ class StrikeTask:
         self.mj_model = model_lib.tip_model(with_obstacles=self.with_obstacles, primitive_cylinders=warp)
         self.index = model_lib.ModelIndex.of(self.mj_model)
         self.mjx_model = mjx.put_model(self.mj_model, impl=config.impl)
+        self.nominal_meshes = None if warp else model_lib.nominal_cylinder_meshes(self.mjx_model, self.index)
         if warp:
             self.mjx_model = quiet_line_search(self.mjx_model)
-        self.nominal_meshes = None if warp else model_lib.nominal_cylinder_meshes(self.mjx_model, self.index)
-        # MJX-Warp allocates contacts and constraint rows up front: twice what MJX-JAX's static
-        # collision pairs can produce at most (a true cylinder may touch a box at more points than
-        # the prism does).
-        jax_data = mjx.make_data(model_lib.tip_model(with_obstacles=self.with_obstacles))
-        self.contacts_per_env = 2 * int(jax_data._impl.contact.dist.shape[0])
-        self.constraints_per_env = 2 * int(jax_data._impl.efc_J.shape[0])
+            # MJX-Warp allocates contacts and constraint rows up front: twice what MJX-JAX's static
+            # collision pairs can produce at most (a true cylinder may touch a box at more points
+            # than the prism does).
+            jax_data = mjx.make_data(model_lib.tip_model(with_obstacles=self.with_obstacles))
+            self.contacts_per_env = 2 * int(jax_data._impl.contact.dist.shape[0])
+            self.constraints_per_env = 2 * int(jax_data._impl.efc_J.shape[0])
         self.timestep = float(self.mj_model.opt.timestep)
         self.stroke_substeps = config.strike.stroke_substeps(self.timestep)
         self.settle_substeps = config.strike.settle_substeps(self.timestep)
