@@ -12,8 +12,9 @@ import pytest
 
 from mjx_strike import EnvConfig, StrikeEnv
 from mjx_strike.core.shapes import ShapeKind
+from mjx_strike.envs.wrappers import vmap_with_axes
 from mjx_strike.sim import model as model_lib
-from mjx_strike.sim.mjx_backend import mjx, warp_available
+from mjx_strike.sim.mjx_backend import data_batch_axes, mjx, warp_available
 
 pytestmark = pytest.mark.skipif(not warp_available(), reason='warp-lang is not installed (pip install -e ".[warp]")')
 
@@ -84,9 +85,6 @@ def test_warp_cylinders_are_true_cylinders_with_each_environments_size(global_wa
     def settle(params, data):
         model = env.model_for(params)
         return jax.lax.scan(lambda d, _: (mjx.step(model, d), None), data, None, length=60)[0].qpos
-
-    from mjx_strike.envs.wrappers import vmap_with_axes
-    from mjx_strike.sim.mjx_backend import data_batch_axes
 
     qpos = jax.jit(vmap_with_axes(settle, (0, data_batch_axes(state.data)), 0))(state.params, state.data)
     # Every object comes to rest on the table at half its own height: the sizes drawn per

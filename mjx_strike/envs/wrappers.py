@@ -103,7 +103,7 @@ class Batched(Wrapper):
 
     def reset(self, keys):
         reset = self.env.reset
-        if hasattr(self.env, "batch_axes"):
+        if hasattr(self.env, "num_worlds"):
             reset = functools.partial(reset, num_worlds=keys.shape[0])
         axes = self.state_axes(jax.eval_shape(reset, keys[0]))
         return vmap_with_axes(reset, (0,), axes)(keys)
