@@ -30,6 +30,7 @@ import sys
 from importlib import resources
 from pathlib import Path
 
+from mjx_strike.core.rules import COLLISION_FREE_THRESHOLD
 from mjx_strike.evaluation.frameworks import FRAMEWORKS
 from mjx_strike.sim.gl_backend import choose_gl_backend
 
@@ -63,6 +64,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     add("--collision-weight", type=float, help="planner's collision cost against path length (default 10; paper 1)")
     add("--planner-clearance", type=float, metavar="METRES",
         help="added to every collision radius of the planner (default 0.015; the paper's is 0)")
+    add("--waypoint-threshold", type=float, metavar="METRES",
+        help="how close the target must come to an intermediate waypoint before the striker aims at the next "
+        "(default: the 0.05 goal threshold, as the authors did)")
     physics = parser.add_argument_group("physics", "set on every scene evaluated, replacing what the scenes give "
                                         "(training ranges: friction 0.5 to 1.1, target 0.1 to 0.4 kg)")
     physics.add_argument("--friction", type=float, help="sliding friction of the objects")
@@ -74,7 +78,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     add("--workers", type=int, default=usable_cpus(), metavar="N",
         help="processes that run episodes (default: the CPUs this process may use); results do not depend on it")
     add("--disturbance-threshold", type=float, metavar="METRES",
-        help="an obstacle moved further than this makes a success not collision-free (default 0.01)")
+        help="an obstacle moved further than this makes a success not collision-free "
+        f"(default {COLLISION_FREE_THRESHOLD})")
     add("--json", type=Path, default=DEFAULT_JSON, help=f"results file (default {DEFAULT_JSON})")
     add("--video", nargs="?", const="", metavar="SCENE", help="render SCENE's episodes (default: the first scene)")
     add("--resume", action="store_true",
@@ -99,6 +104,7 @@ def prepare(args, video_backend, tried):
     config = EvaluationConfig().with_flags(
         planner_collision_weight=args.collision_weight,
         planner_clearance=args.planner_clearance,
+        waypoint_threshold=args.waypoint_threshold,
         disturbance_threshold=args.disturbance_threshold,
     )
     scenes = scene_set(args.scene_file, args.random, args.seed, args.scenes)  # validated as read or drawn

@@ -8,7 +8,7 @@ Writes into --out (default runs/AGENT):
   metrics.jsonl         one JSON record per chunk (strikes, wall-clock, loss, epsilon, evaluation)
   learning_curve.png    evaluation success against strikes and against wall-clock
   checkpoint/           the whole training state, after every chunk and on Ctrl-C (for --resume)
-  policy.msgpack        the best evaluated network so far, small enough to ship
+  policy.msgpack        the network of the chunk with the best --select-metric so far, to ship
   config.json           the training settings
   throughput.json       with --measure-rollout: training against rollout-only strikes/s
 
@@ -92,6 +92,8 @@ def build_parser() -> argparse.ArgumentParser:
 # Per-chunk metrics sent to TensorBoard, by the names they are shown under.
 TENSORBOARD_SCALARS = {
     "eval/success": "eval_success",
+    "eval/collision_free_success": "eval_collision_free_success",
+    "eval/obstacle_displacement": "eval_obstacle_displacement",
     "train/loss": "loss",
     "train/epsilon": "epsilon",
     "speed/strikes_per_s": "strikes_per_s",
@@ -144,10 +146,12 @@ def progress_reporter(plan: driver.RunPlan, no_progress: bool, tensorboard=None)
                 "loss": "-" if loss is None else f"{loss:.3g}",
                 "eps": f"{record['epsilon']:.2f}",
                 "eval": f"{100 * record['eval_success']:.1f}%",
+                "free": f"{100 * record['eval_collision_free_success']:.1f}%",
             }
         )
         if no_progress:
-            print(json.dumps({k: record[k] for k in ("chunk", "strikes", "wall_s", "eval_success")}), file=sys.stderr)
+            shown = ("chunk", "strikes", "wall_s", "eval_success", "eval_collision_free_success")
+            print(json.dumps({k: record[k] for k in shown}), file=sys.stderr)
 
     return report, close
 

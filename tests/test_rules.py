@@ -43,6 +43,20 @@ def test_global_reward_is_distance_decrease_minus_the_collision_penalty():
     np.testing.assert_allclose(low["reward"], 0.5, rtol=1e-5)
 
 
+def test_a_fixed_cost_for_each_obstacle_moved_beyond_the_threshold():
+    config = dataclasses.replace(GLOBAL, obstacle_moved_penalty=5.0, obstacle_moved_threshold=0.02)
+    before = np.array([[0.1, 0.0, 0.0], [-0.1, 0.1, 0.3]])
+    after = before + np.array([[0.03, 0.04, 0.0], [0.0, -0.01, 0.0]])  # 5 cm: beyond; 1 cm: within
+    result = outcome(config, (0.0, 0.0, 0.0), (0.0, 0.05, 0.1), obstacles_before=before, obstacles_after=after)
+    np.testing.assert_allclose(result["obstacle_moved"], [0.05, 0.01], rtol=1e-5)
+    np.testing.assert_allclose(result["reward"], 0.5 - 0.12 - 5.0, rtol=1e-5)
+    both = outcome(config, (0.0, 0.0, 0.0), (0.0, 0.05, 0.1), obstacles_before=before, obstacles_after=before + 0.03)
+    np.testing.assert_allclose(both["reward"], 0.5 - 2.0 * 2 * np.hypot(0.03, 0.03) - 10.0, rtol=1e-5)
+    low = outcome(dataclasses.replace(config, task="lowlevel"), (0.0, 0.0, 0.0), (0.0, 0.05, 0.1),
+                  obstacles_before=before, obstacles_after=after)
+    np.testing.assert_allclose(low["reward"], 0.5, rtol=1e-5)
+
+
 @pytest.mark.parametrize("config", [GLOBAL, LOWLEVEL], ids=["global", "lowlevel"])
 def test_goal_bonus_within_the_threshold_only(config):
     reached = outcome(config, (0.0, 0.1, 0.0), (0.0, 0.16, 0.0))  # 4 cm from the goal

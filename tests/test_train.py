@@ -25,6 +25,7 @@ from mjx_strike.agent.dqn import DQNConfig, create_train_state
 from mjx_strike.agent.networks import init_network
 from mjx_strike.agent.train import (
     ONE_SHOT_COMPILER_OPTIONS,
+    _collision_free,
     _empty_tracker,
     _track_first_episode,
     checkpoint_tree,
@@ -55,34 +56,42 @@ TINY_FLAGS = [
 
 
 def test_evaluation_tracks_each_environment_s_first_episode():
-    """Three evaluation environments over three strikes: 0 succeeds at strike 1 and then leaves the
-    table in its next episode, 1 leaves the table at strike 2, 2 never finishes. Only the first
-    episode counts; its obstacle displacement adds up until it ends."""
+    """Four evaluation environments over three strikes: 0 succeeds at strike 1 and then leaves the
+    table in its next episode, 1 leaves the table at strike 2, 2 never finishes, 3 succeeds at
+    strike 2 after moving one obstacle 6 mm in each strike. Only the first episode counts; its
+    obstacle displacement adds up until it ends, and each obstacle's travel decides whether the
+    success was collision-free (0: no obstacle beyond 1 cm although 1.2 cm in all; 3: one 1.2 cm)."""
 
-    def stepped(done, success, out_of_bounds, strikes, distance, displacement):
+    def stepped(done, success, out_of_bounds, strikes, distance, moved):
+        moved = jnp.array(moved, jnp.float32)
         return SimpleNamespace(
             done=jnp.array(done),
             metrics={"success": jnp.array(success), "out_of_bounds": jnp.array(out_of_bounds),
                      "goal_distance": jnp.array(distance, jnp.float32),
-                     "obstacle_displacement": jnp.array(displacement, jnp.float32)},
+                     "obstacle_displacement": jnp.sum(moved, axis=-1),
+                     "obstacle_moved": moved},
             info={"episode_strikes": jnp.array(strikes, jnp.int32)},
         )
 
     steps = [
-        stepped([True, False, False], [True, False, False], [False] * 3, [1, 0, 0], [0.01, 0.2, 0.3], [0.1, 0.2, 0.0]),
-        stepped([True, True, False], [False] * 3, [True, True, False], [1, 2, 0], [0.3, 0.25, 0.3], [0.5, 0.3, 0.0]),
-        stepped([False] * 3, [False] * 3, [False] * 3, [0, 0, 0], [0.3, 0.3, 0.3], [1.0, 1.0, 1.0]),
+        stepped([True, False, False, False], [True, False, False, False], [False] * 4, [1, 0, 0, 0],
+                [0.01, 0.2, 0.3, 0.2], [[0.006, 0.006], [0.1, 0.1], [0.0, 0.0], [0.006, 0.0]]),
+        stepped([True, True, False, True], [False, False, False, True], [True, True, False, False], [1, 2, 0, 2],
+                [0.3, 0.25, 0.3, 0.02], [[0.25, 0.25], [0.3, 0.0], [0.0, 0.0], [0.006, 0.0]]),
+        stepped([False] * 4, [False] * 4, [False] * 4, [0, 0, 0, 0], [0.3, 0.3, 0.3, 0.3], [[0.5, 0.5]] * 4),
     ]
-    tracker = _empty_tracker(3)
+    tracker = _empty_tracker(4, 2)
     for step in steps:
         tracker = _track_first_episode(tracker, step)
+    free = jax.device_get(_collision_free(tracker))
     tracker = jax.device_get(tracker)
-    np.testing.assert_array_equal(tracker["finished"], [True, True, False])
-    np.testing.assert_array_equal(tracker["success"], [True, False, False])
-    np.testing.assert_array_equal(tracker["out_of_bounds"], [False, True, False])
-    np.testing.assert_array_equal(tracker["strikes"], [1, 2, 0])
-    np.testing.assert_allclose(tracker["goal_distance"], [0.01, 0.25, 0.0], rtol=1e-6)
-    np.testing.assert_allclose(tracker["obstacle_displacement"], [0.1, 0.5, 1.0], rtol=1e-6)
+    np.testing.assert_array_equal(tracker["finished"], [True, True, False, True])
+    np.testing.assert_array_equal(tracker["success"], [True, False, False, True])
+    np.testing.assert_array_equal(tracker["out_of_bounds"], [False, True, False, False])
+    np.testing.assert_array_equal(tracker["strikes"], [1, 2, 0, 2])
+    np.testing.assert_allclose(tracker["goal_distance"], [0.01, 0.25, 0.0, 0.02], rtol=1e-6)
+    np.testing.assert_allclose(tracker["obstacle_displacement"], [0.012, 0.5, 1.0, 0.012], rtol=1e-6)
+    np.testing.assert_array_equal(free, [True, False, False, False])
 
 
 def scripted_evaluation_start(state, env_config, edge_envs):
@@ -148,6 +157,9 @@ def assert_trees_equal(a, b):
         (dict(dqn=DQNConfig(discount=1.5)), "discount must be in [0, 1]"),
         (dict(dqn=DQNConfig(tau=0.0)), "tau must be in (0, 1]"),
         (dict(collision_penalty=-1.0), "collision_penalty must be a finite number >= 0"),
+        (dict(obstacle_moved_penalty=float("nan")), "obstacle_moved_penalty must be a finite number >= 0"),
+        (dict(obstacle_moved_threshold=0.0), "obstacle_moved_threshold must be > 0"),
+        (dict(select_metric="eval_return"), "select_metric must be one of"),
         (dict(dqn=DQNConfig(learning_rate=float("inf"))), "learning_rate must be a finite number > 0"),
     ],
 )
@@ -162,12 +174,18 @@ def test_config_round_trips_through_a_dict():
 
 
 def test_collision_penalty_reaches_the_environment_and_older_configs_load():
-    config = dataclasses.replace(TINY, agent="global", collision_penalty=1000.0)
-    assert config.env_config().collision_penalty_scale == 1000.0
-    # Checkpoints written before the setting existed hold configs without it: the default applies.
+    config = dataclasses.replace(TINY, agent="global", collision_penalty=1000.0, obstacle_moved_penalty=20.0,
+                                 obstacle_moved_threshold=0.003)
+    env_config = config.env_config()
+    assert env_config.collision_penalty_scale == 1000.0
+    assert (env_config.obstacle_moved_penalty, env_config.obstacle_moved_threshold) == (20.0, 0.003)
+    # Checkpoints written before the settings existed hold configs without them: the defaults apply.
     older = TINY.to_dict()
-    del older["collision_penalty"]
-    assert TrainConfig.from_dict(older).collision_penalty == EnvConfig().collision_penalty_scale
+    for name in ("collision_penalty", "obstacle_moved_penalty", "obstacle_moved_threshold", "select_metric"):
+        del older[name]
+    restored = TrainConfig.from_dict(older)
+    assert restored.collision_penalty == EnvConfig().collision_penalty_scale
+    assert (restored.obstacle_moved_penalty, restored.select_metric) == (0.0, "eval_success")
 
 
 def test_chunks_count_strikes_updates_and_evaluation(trained):
@@ -558,11 +576,13 @@ def test_tensorboard_gets_every_chunks_metrics_against_strikes(tmp_path):
     report, close = train_cli.progress_reporter(types.SimpleNamespace(config=TINY), True, writer)
     for chunk, (success, loss) in enumerate([(0.25, None), (0.5, 0.125)], start=1):
         record = {"chunk": chunk, "strikes": 12 * chunk, "wall_s": 1.5 * chunk, "eval_success": success,
+                  "eval_collision_free_success": success / 2, "eval_obstacle_displacement": 0.01,
                   "loss": loss, "epsilon": 1.0 / chunk, "strikes_per_s": 8.0}
         report(12 * chunk, record)
     close()
     scalars = read_tensorboard_scalars(tmp_path / "tb")
     assert scalars["eval/success"] == [(12, 0.25), (24, 0.5)]
+    assert scalars["eval/collision_free_success"] == [(12, 0.125), (24, 0.25)]
     assert scalars["train/loss"] == [(24, 0.125)]  # no loss before learning starts
     assert scalars["train/epsilon"] == [(12, 1.0), (24, 0.5)]
     assert [step for step, _ in scalars["speed/strikes_per_s"]] == [12, 24]

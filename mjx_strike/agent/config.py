@@ -13,6 +13,9 @@ from mjx_strike.sim.mjx_backend import check_impl
 # Strike budgets of the paper's training runs, drawn on learning curves for comparison.
 PAPER_BUDGET_STRIKES = {"lowlevel": 5350, "global": 183_000}
 
+# Evaluation metrics that can pick the shipped snapshot (the best value over the chunks wins).
+SELECT_METRICS = ("eval_success", "eval_collision_free_success")
+
 # Matrix-product precisions a config may ask for the networks (``jax.default_matmul_precision``).
 MATMUL_PRECISIONS = ("default", "bfloat16", "tensorfloat32", "float32", "highest")
 
@@ -37,8 +40,13 @@ class TrainConfig:
     eval_episodes: int = 256
     eval_seed: int = 20_240_917
     max_strikes: int = 15
-    # The global agent's penalty per metre of summed obstacle displacement in a strike.
+    # The global agent's penalty per metre of summed obstacle displacement in a strike, and its
+    # fixed penalty for each obstacle a strike moves further than obstacle_moved_threshold.
     collision_penalty: float = EnvConfig.collision_penalty_scale
+    obstacle_moved_penalty: float = EnvConfig.obstacle_moved_penalty
+    obstacle_moved_threshold: float = EnvConfig.obstacle_moved_threshold
+    # The evaluation metric whose best value picks the policy file's snapshot (SELECT_METRICS).
+    select_metric: str = "eval_success"
     # The networks may use faster matrix products than the physics, which needs full float32
     # (TF32 contact solves go wrong on GPUs): TF32 on GPUs, no difference on CPUs.
     network_matmul_precision: str = "tensorfloat32"
@@ -62,6 +70,8 @@ class TrainConfig:
             task=self.agent,
             max_strikes=self.max_strikes,
             collision_penalty_scale=self.collision_penalty,
+            obstacle_moved_penalty=self.obstacle_moved_penalty,
+            obstacle_moved_threshold=self.obstacle_moved_threshold,
             render_heightmap=False,
             impl=self.impl,
         )
@@ -87,8 +97,12 @@ class TrainConfig:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
         if self.learning_starts < 0:
             raise ValueError(f"learning_starts must be >= 0, got {self.learning_starts}")
-        if not (math.isfinite(self.collision_penalty) and self.collision_penalty >= 0):
-            raise ValueError(f"collision_penalty must be a finite number >= 0, got {self.collision_penalty}")
+        for name in ("collision_penalty", "obstacle_moved_penalty"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {value}")
+        if self.select_metric not in SELECT_METRICS:
+            raise ValueError(f"select_metric must be one of {SELECT_METRICS}, got {self.select_metric!r}")
         inserted = self.num_envs * self.strikes_per_iteration
         if self.buffer_size < inserted:
             raise ValueError(
@@ -170,6 +184,7 @@ def default_config(agent: str) -> TrainConfig:
             agent=agent,
             total_strikes=PAPER_BUDGET_STRIKES["global"],
             gradient_steps=16,
+            select_metric="eval_collision_free_success",
             dqn=dqn.DQNConfig(epsilon_decay_steps=90_000),
         )
     raise ValueError(f"unknown agent {agent!r}; expected one of {networks.AGENTS}")
@@ -191,6 +206,19 @@ SETTINGS = (
         "collision_penalty",
         float,
         "global agent: reward lost per metre the obstacles move in a strike",
+    ),
+    (
+        "--obstacle-moved-penalty",
+        "obstacle_moved_penalty",
+        float,
+        "global agent: reward lost for each obstacle a strike moves further than --obstacle-moved-threshold",
+    ),
+    ("--obstacle-moved-threshold", "obstacle_moved_threshold", float, "metres; see --obstacle-moved-penalty"),
+    (
+        "--select-metric",
+        "select_metric",
+        str,
+        f"evaluation metric whose best chunk the policy file keeps: one of {', '.join(SELECT_METRICS)}",
     ),
     ("--learning-rate", "dqn.learning_rate", float, "Adam learning rate"),
     ("--discount", "dqn.discount", float, "discount factor; the paper used 0.9 and mentions 0"),

@@ -14,7 +14,8 @@ Files of a run, in its output directory:
   metrics.jsonl         one JSON record per chunk (strikes, wall-clock, loss, epsilon, evaluation)
   learning_curve.png    evaluation success against strikes and against wall-clock
   checkpoint/           the whole training state (orbax), after every chunk and on Ctrl-C
-  policy.msgpack        the best evaluated network so far, small enough to ship
+  policy.msgpack        the network of the chunk with the best ``select_metric`` so far (ties go to
+                        the better success), small enough to ship
   config.json           the training settings
   throughput.json       with ``measure_rollout``: training against rollout-only strikes/s
 """
@@ -422,7 +423,8 @@ def run_training(
         compiled_chunk = fns.run_chunk.lower(state).compile()
         compile_s = time.perf_counter() - started
         check_chunk_fits_memory(config, compiled_chunk)
-        best = metadata.get("best_eval_success", -1.0)
+        # Checkpoints from before select_metric kept only the best success.
+        best = tuple(metadata.get("best_score", (metadata.get("best_eval_success", -1.0),) * 2))
         first = True
         chunk_start_wall = wall()
         pending = fns.run_chunk(state) if int(state.strikes) < config.total_strikes else None
@@ -456,15 +458,23 @@ def run_training(
                 record.update(init_s=init_s, compile_s=compile_s)
                 first = False
             training_rates.append(record["strikes_per_s"])
-            if record["eval_success"] > best:
-                best = record["eval_success"]
-                metadata["best_eval_success"] = best
+            score = (record[config.select_metric], record["eval_success"])
+            if score > best:
+                best = score
+                metadata["best_score"] = list(best)
+                metadata["best_eval_success"] = record["eval_success"]
                 checkpoint_lib.save_policy(
                     paths["policy"],
                     agent,
                     policy_variables(state),
                     config.to_dict(),
-                    {"eval_success": best, "strikes": record["eval_policy_strikes"], "seed": metadata["seed"]},
+                    {
+                        "select_metric": config.select_metric,
+                        config.select_metric: record[config.select_metric],
+                        "eval_success": record["eval_success"],
+                        "strikes": record["eval_policy_strikes"],
+                        "seed": metadata["seed"],
+                    },
                 )
             state = new_state
             save(state)
@@ -490,6 +500,7 @@ def run_training(
         "agent": agent,
         "strikes": int(state.strikes),
         "wall_s": round(wall(), 1),
+        "select_metric": config.select_metric,
         "best_eval_success": metadata.get("best_eval_success"),
         "last_eval_success": records[-1]["eval_success"] if records else None,
     }

@@ -50,6 +50,7 @@ from jax.sharding import PartitionSpec as P
 
 from mjx_strike.agent import dqn, networks, replay, sharding
 from mjx_strike.agent.config import TrainConfig
+from mjx_strike.core.rules import COLLISION_FREE_THRESHOLD
 from mjx_strike.envs.rollout import Transition
 from mjx_strike.envs.strike_env import State, StrikeEnv
 
@@ -127,7 +128,7 @@ def _state_specs(shapes: TrainerState, env: StrikeEnv) -> TrainerState:
     )
 
 
-def _empty_tracker(n: int) -> dict:
+def _empty_tracker(n: int, num_obstacles: int) -> dict:
     return {
         "finished": jnp.zeros((n,), bool),
         "success": jnp.zeros((n,), bool),
@@ -135,6 +136,7 @@ def _empty_tracker(n: int) -> dict:
         "strikes": jnp.zeros((n,), jnp.int32),
         "goal_distance": jnp.zeros((n,), jnp.float32),
         "obstacle_displacement": jnp.zeros((n,), jnp.float32),
+        "obstacle_path": jnp.zeros((n, num_obstacles), jnp.float32),
     }
 
 
@@ -155,7 +157,17 @@ def _track_first_episode(tracker: dict, stepped: State) -> dict:
         "goal_distance": at_end("goal_distance", metrics["goal_distance"]),
         "obstacle_displacement": tracker["obstacle_displacement"]
         + jnp.where(active, metrics["obstacle_displacement"], 0.0),
+        # Each obstacle's distance travelled: at least its final displacement.
+        "obstacle_path": tracker["obstacle_path"] + jnp.where(active[:, None], metrics["obstacle_moved"], 0.0),
     }
+
+
+def _collision_free(tracker: dict) -> jax.Array:
+    """Episodes that reached the goal with no obstacle travelling more than
+    ``COLLISION_FREE_THRESHOLD``: collision-free success as evaluation counts it, or stricter
+    (an obstacle pushed away and back again counts as moved)."""
+    largest = jnp.max(tracker["obstacle_path"], axis=-1, initial=0.0)
+    return tracker["success"] & (largest <= COLLISION_FREE_THRESHOLD)
 
 
 def _summarise(state: TrainerState, outputs: dict, tracker: dict, learn_metric_names) -> dict:
@@ -181,6 +193,7 @@ def _summarise(state: TrainerState, outputs: dict, tracker: dict, learn_metric_n
         "nonfinite_strikes": jnp.sum(outputs["nonfinite"]),
         "eval_finished": jnp.mean(tracker["finished"].astype(jnp.float32)),
         "eval_success": jnp.mean(tracker["success"].astype(jnp.float32)),
+        "eval_collision_free_success": jnp.mean(_collision_free(tracker).astype(jnp.float32)),
         "eval_out_of_bounds": jnp.mean(tracker["out_of_bounds"].astype(jnp.float32)),
         "eval_strikes": jnp.mean(tracker["strikes"].astype(jnp.float32)),
         "eval_goal_distance": jnp.mean(tracker["goal_distance"]),
@@ -309,7 +322,7 @@ def make_train(config: TrainConfig) -> TrainFunctions:
             }
             return (state, eval_state, tracker), outputs
 
-        tracker = _empty_tracker(config.eval_episodes // config.devices)
+        tracker = _empty_tracker(config.eval_episodes // config.devices, env.num_obstacles)
         (state, _, tracker), outputs = jax.lax.scan(
             iteration, (state, state.eval_start, tracker), None, length=config.iterations_per_chunk
         )

@@ -144,6 +144,9 @@ _tip_start_blocked_jit = jax.jit(strike_lib.tip_start_blocked, static_argnums=(5
 
 
 IK_CHUNK = 256
+# The model file's 4 solver iterations suit MJX's light tip; against the arm's stiff servos they
+# leave contacts unconverged and can launch a struck box off the table.
+ARM_SOLVER_ITERATIONS = 50
 
 
 def _hold(path, count):
@@ -192,7 +195,7 @@ class MujocoStrikeEnv:
         transfer_speed: float = 1.0,
         dwell_time: float = 0.15,
         smoothing_time: float = 0.04,
-        solver_iterations: int = 50,
+        solver_iterations: int = ARM_SOLVER_ITERATIONS,
         frame_hook: Callable[[mujoco.MjModel, mujoco.MjData], None] | None = None,
         frame_every: int = 4,
     ):
@@ -205,8 +208,6 @@ class MujocoStrikeEnv:
         self.config = config
         self.params, self._start_target, self._start_obstacles = scene_to_params(scene, defaults)
         self.model = model_lib.full_model(with_obstacles=bool(scene.obstacles), params=self.params)
-        # The model file's 4 solver iterations suit MJX's light tip; against the arm's stiff
-        # servos they leave contacts unconverged and can launch a struck box off the table.
         self.model.opt.iterations = max(self.model.opt.iterations, solver_iterations)
         self.model.opt.ls_iterations = max(self.model.opt.ls_iterations, solver_iterations)
         self.index = model_lib.ModelIndex.of(self.model)

@@ -39,7 +39,8 @@ class EnvConfig:
     GDR is the decrease of the target's distance to the goal, scaled by ``distance_reward_scale``
     (100: rewards in centimetres, so that a 4 cm strike is worth about as much as 4 % of the goal
     reward). The collision penalty is the summed obstacle displacement over the strike times
-    ``collision_penalty_scale`` (a penalty: subtracted).
+    ``collision_penalty_scale`` (a penalty: subtracted), plus ``obstacle_moved_penalty`` for each
+    obstacle the strike moved further than ``obstacle_moved_threshold`` (0: off).
     """
 
     task: str = LOWLEVEL
@@ -49,6 +50,8 @@ class EnvConfig:
     goal_reward: float = 100.0
     out_of_bounds_penalty: float = 100.0
     collision_penalty_scale: float = 100.0
+    obstacle_moved_penalty: float = 0.0
+    obstacle_moved_threshold: float = 0.005
     lowlevel_goal_range: float = 0.15
     # Randomised per environment at reset; the policy never observes them.
     friction_range: tuple[float, float] = (0.5, 1.1)
@@ -71,6 +74,8 @@ class EnvConfig:
             raise ValueError(f"EnvConfig.max_strikes must be >= 1, got {self.max_strikes}")
         if not self.goal_threshold > 0:
             raise ValueError(f"EnvConfig.goal_threshold must be > 0, got {self.goal_threshold}")
+        if not self.obstacle_moved_threshold > 0:
+            raise ValueError(f"EnvConfig.obstacle_moved_threshold must be > 0, got {self.obstacle_moved_threshold}")
         for name in ("friction_range", "target_mass_range", "obstacle_mass_range"):
             low, high = getattr(self, name)
             if not 0 < low <= high:
@@ -356,6 +361,7 @@ class StrikeTask:
                 "nonfinite": false,
                 "goal_distance": jnp.linalg.norm(target[:2] - goal[:2]),
                 "obstacle_displacement": zero,
+                "obstacle_moved": jnp.zeros((self.num_obstacles,), jnp.float32),
             },
             info={
                 "key": key,
@@ -426,6 +432,7 @@ class StrikeTask:
                 "nonfinite": ~finite,
                 "goal_distance": jnp.where(finite, distance, 0.0),
                 "obstacle_displacement": jnp.where(finite, displacement, 0.0),
+                "obstacle_moved": jnp.where(finite, outcome["obstacle_moved"], 0.0),
             },
             info={
                 **state.info,

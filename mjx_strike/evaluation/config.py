@@ -8,6 +8,7 @@ import math
 from collections.abc import Callable
 from typing import Any
 
+from mjx_strike.core.rules import COLLISION_FREE_THRESHOLD
 from mjx_strike.envs.strike_env import EnvConfig
 from mjx_strike.scene.replicas import Perturbation
 from mjx_strike.scene.schema import ObjectDefaults
@@ -43,6 +44,9 @@ class EvaluationConfig:
     """
 
     goal_threshold: float = 0.05
+    # How close the target must come to an intermediate waypoint before the striker aims at the
+    # next one (the goal itself takes goal_threshold); None: goal_threshold, as the authors did.
+    waypoint_threshold: float | None = None
     strikes_per_waypoint: int = 20
     global_max_strikes: int = 40
     planner_step: float = 0.05
@@ -51,22 +55,28 @@ class EvaluationConfig:
     planner_clearance: float = 0.015
     path_samples_per_strike: int = 8
     executable_fallback: bool = True
-    disturbance_threshold: float = 0.01
+    disturbance_threshold: float = COLLISION_FREE_THRESHOLD
     defaults: ObjectDefaults = ObjectDefaults()
     perturbation: Perturbation = Perturbation()
 
     def with_flags(self, **values) -> EvaluationConfig:
         """This config with each value given (not None) set; ValueError, naming the command-line
         flag, for a collision weight or clearance that is not a finite number >= 0 or a
-        disturbance threshold that is not one > 0."""
+        disturbance or waypoint threshold that is not one > 0."""
         for field, value in values.items():
             if value is None:
                 continue
-            positive = field == "disturbance_threshold"
+            positive = field in ("disturbance_threshold", "waypoint_threshold")
             if not (math.isfinite(value) and (value > 0 if positive else value >= 0)):
                 flag = _FLAGS.get(field, field).replace("_", "-")
                 raise ValueError(f"--{flag} must be a finite number {'> 0' if positive else '>= 0'}, got {value}")
         return dataclasses.replace(self, **{field: v for field, v in values.items() if v is not None})
+
+    def reach_threshold(self, final: bool) -> float:
+        """How close to a waypoint (the goal where ``final``) the target must come."""
+        if final or self.waypoint_threshold is None:
+            return self.goal_threshold
+        return self.waypoint_threshold
 
     def env_config(self, task: str) -> EnvConfig:
         return EnvConfig(task=task, goal_threshold=self.goal_threshold)

@@ -143,7 +143,7 @@ def run_astar_lowlevel(
     """One episode of A* + the low-level striker; returns the per-scene record.
 
     The striker aims at each waypoint in turn (goal yaw: the final goal's) until the target is
-    within the goal threshold of it, for at most ``strikes_per_waypoint`` strikes. The episode
+    within ``config.reach_threshold`` of it, for at most ``strikes_per_waypoint`` strikes. The episode
     ends early when a waypoint is not reached, the target leaves the table, or a strike cannot be
     executed. Policies are assumed greedy (deterministic).
     """
@@ -156,15 +156,16 @@ def run_astar_lowlevel(
     reason = ""
     for number, waypoint in enumerate(plan.waypoints, start=1):
         env.set_goal((waypoint[0], waypoint[1], scene.goal[2]))
+        threshold = config.reach_threshold(final=number == len(plan.waypoints))
         distance = float(np.linalg.norm(env.object_poses()[0][:2] - waypoint))
         strikes = 0
-        while distance >= config.goal_threshold and strikes < config.strikes_per_waypoint and not reason:
+        while distance >= threshold and strikes < config.strikes_per_waypoint and not reason:
             outcome = episode.strike(policy, env.observe())
             distance, strikes = outcome.goal_distance, strikes + 1
             reason = _stop_reason(outcome, len(episode.strikes)) or ""
         if reason:
             break
-        if distance >= config.goal_threshold:
+        if distance >= threshold:
             reason = (
                 f"waypoint {number} of {len(plan.waypoints)} not reached in "
                 f"{config.strikes_per_waypoint} strikes"

@@ -26,6 +26,8 @@ import math
 import numpy as np
 from scipy import stats
 
+from mjx_strike.core.rules import COLLISION_FREE_THRESHOLD
+
 PAPER_TABLE_I = {
     "global_rl": {"success_rate": 0.625, "avg_apd": 53.07e-3, "avg_aad": 0.53},
     "astar_lowlevel": {"success_rate": 1.0, "avg_apd": 6.06e-3, "avg_aad": 0.49},
@@ -186,7 +188,7 @@ def _is_collision_free(record, threshold):
     return bool(record["success"]) and record["max_obstacle_displacement"] <= threshold
 
 
-def scene_summary(name, replicas, disturbance_threshold=0.01):
+def scene_summary(name, replicas, disturbance_threshold=COLLISION_FREE_THRESHOLD):
     """One scene's figures over its replica episodes: their rates and the means of every
     ``REQUIRED_KEYS`` number, the smallest and largest APD, and the records themselves."""
     count = len(replicas)
@@ -208,7 +210,7 @@ def scene_summary(name, replicas, disturbance_threshold=0.01):
     return summary
 
 
-def summarize(episodes, confidence=0.95, disturbance_threshold=0.01):
+def summarize(episodes, confidence=0.95, disturbance_threshold=COLLISION_FREE_THRESHOLD):
     """Aggregate episode records (dicts with ``REQUIRED_KEYS``) into the reported metrics.
 
     Records with the same ``name`` are replicas of one scene (every scene must have as many);

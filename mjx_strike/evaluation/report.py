@@ -7,6 +7,7 @@ import json
 import os
 from pathlib import Path
 
+from mjx_strike.core.rules import COLLISION_FREE_THRESHOLD
 from mjx_strike.evaluation import metrics
 from mjx_strike.evaluation.frameworks import FRAMEWORK_LABELS, FRAMEWORKS
 from mjx_strike.files import atomic_path
@@ -53,7 +54,7 @@ def format_table(results: dict) -> str:
     present = [f for f in FRAMEWORKS if f in frameworks]
     first = frameworks[present[0]] if present else {"num_scenes": 0, "num_replicas": 0}
     scenes, replicas = first["num_scenes"], first["num_replicas"]
-    threshold = 100 * results.get("settings", {}).get("disturbance_threshold", 0.01)
+    threshold = 100 * results.get("settings", {}).get("disturbance_threshold", COLLISION_FREE_THRESHOLD)
     lines = [
         "PARTIAL: interrupted; the scenes whose every replica finished" if results.get("partial") else "",
         f"Table I: ours on {scenes} scenes x {replicas} replicas = {scenes * replicas} episodes "
