@@ -31,7 +31,7 @@ from importlib import resources
 from pathlib import Path
 
 from mjx_strike.core.rules import COLLISION_FREE_THRESHOLD
-from mjx_strike.evaluation.frameworks import FRAMEWORKS
+from mjx_strike.evaluation.frameworks import DEFAULT_FRAMEWORKS, FRAMEWORKS
 from mjx_strike.sim.gl_backend import choose_gl_backend
 
 SHIPPED = resources.files("mjx_strike") / "checkpoints"
@@ -55,7 +55,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     add = parser.add_argument
     add("--seed", type=int, default=0, help="seed of --random (default 0)")
     add("--save-scenes", type=Path, metavar="F", help="also write the scenes evaluated to F")
-    add("--frameworks", nargs="+", choices=FRAMEWORKS, default=list(FRAMEWORKS))
+    add("--frameworks", nargs="+", choices=FRAMEWORKS, default=list(DEFAULT_FRAMEWORKS),
+        help=f"default: {' '.join(DEFAULT_FRAMEWORKS)}")
     add("--lowlevel-checkpoint", type=Path, default=Path(SHIPPED / "lowlevel.msgpack"))
     add("--global-checkpoint", type=Path, default=Path(SHIPPED / "global.msgpack"))
     add("--policy", choices=("checkpoint", "scripted"), default="checkpoint",
@@ -67,6 +68,14 @@ def parse_args(argv=None) -> argparse.Namespace:
     add("--waypoint-threshold", type=float, metavar="METRES",
         help="how close the target must come to an intermediate waypoint before the striker aims at the next "
         "(default: the 0.05 goal threshold, as the authors did)")
+    lookahead = parser.add_argument_group("mjx_lookahead", "the planner that simulates its candidate strikes in MJX")
+    lookahead.add_argument("--lookahead-depth", type=int, default=1, choices=(1, 2),
+                           help="strikes per candidate sequence: 16 or 256 sequences (default 1)")
+    lookahead.add_argument("--lookahead-candidates", type=int, default=16, metavar="C",
+                           help="first strikes simulated: all 16, or the C pushing closest along the A* path")
+    lookahead.add_argument("--lookahead-samples", type=int, default=1, metavar="K",
+                           help="physics draws (friction, masses) each sequence runs under (default 1)")
+    lookahead.add_argument("--lookahead-seed", type=int, default=0, help="seed of those draws (default 0)")
     physics = parser.add_argument_group("physics", "set on every scene evaluated, replacing what the scenes give "
                                         "(training ranges: friction 0.5 to 1.1, target 0.1 to 0.4 kg)")
     physics.add_argument("--friction", type=float, help="sliding friction of the objects")
@@ -111,11 +120,21 @@ def prepare(args, video_backend, tried):
     scenes = with_physics(scenes, args.friction, args.target_mass, args.obstacle_mass)
     check_model_fits(scenes)
     checkpoints = {"astar_lowlevel": args.lowlevel_checkpoint, "global_rl": args.global_checkpoint}
+    planner = None
+    if "mjx_lookahead" in args.frameworks:
+        from mjx_strike.evaluation.lookahead import Lookahead, LookaheadConfig
+
+        planner = Lookahead(
+            LookaheadConfig(depth=args.lookahead_depth, physics_samples=args.lookahead_samples,
+                            candidates=args.lookahead_candidates, seed=args.lookahead_seed),
+            config,
+        )
     try:
-        chosen, notes = policies.framework_policies(args.frameworks, checkpoints, args.policy == "scripted")
+        chosen, notes = policies.framework_policies(args.frameworks, checkpoints, args.policy == "scripted", planner)
     except CheckpointError as error:
         flags = {"astar_lowlevel": "--lowlevel-checkpoint", "global_rl": "--global-checkpoint"}
-        missing = [flags[f] for f in FRAMEWORKS if f in args.frameworks and not Path(checkpoints[f]).is_file()]
+        missing = [flags[f] for f in FRAMEWORKS
+                   if f in args.frameworks and f in checkpoints and not Path(checkpoints[f]).is_file()]
         hint = "".join(f" (train one with train.py or pass {flag}; --policy scripted runs A* without one)"
                        for flag in missing[:1])
         raise ValueError(f"checkpoint {error}{hint}") from error
@@ -132,7 +151,7 @@ def prepare(args, video_backend, tried):
     files = ResultFiles.beside(args.json, recorders, args.save_scenes)
     identity = episode_log.run_identity(
         scenes, config, args.replicas,
-        {f: policies.policy_identity(f, checkpoints, args.policy == "scripted") for f in chosen})
+        {f: policies.policy_identity(f, checkpoints, args.policy == "scripted", planner) for f in chosen})
     log_path = episode_log.log_path(args.json)
     finished = episode_log.read(log_path, identity) if args.resume and log_path.exists() else []
     if finished:

@@ -4,6 +4,8 @@
   obstacles (``planner.plan_path``), and the low-level striker, which never sees the obstacles,
   strikes towards each waypoint in turn.
 * ``global_rl``: the scene-aware agent strikes towards the goal on its own.
+* ``mjx_lookahead``: before every strike, every candidate sequence of strikes is simulated in
+  batched MJX and the best one's first strike is made (``lookahead.Lookahead``).
 
 Both run in :class:`~mjx_strike.envs.mujoco_twin.MujocoStrikeEnv`. An episode gives a record (a
 dict, JSON-ready) with the keys ``metrics.summarize`` needs plus the poses and the paths the
@@ -19,6 +21,7 @@ import numpy as np
 from mjx_strike.envs.mujoco_twin import ArmMotion, MujocoStrikeEnv, StrikeOutcome, scene_to_params
 from mjx_strike.evaluation import astar, metrics
 from mjx_strike.evaluation.config import EvaluationConfig, FrameHook, Policy
+from mjx_strike.evaluation.lookahead import Lookahead
 from mjx_strike.evaluation.planner import plan_path
 from mjx_strike.scene.schema import Scene
 
@@ -200,4 +203,57 @@ def run_global(
     return episode.record("global_rl", reason)
 
 
-RUNNERS = {"astar_lowlevel": run_astar_lowlevel, "global_rl": run_global}
+class _RankedStrikes:
+    """A policy that plays a decision already made: its strikes best first."""
+
+    def __init__(self, ranked):
+        self._ranked = list(ranked)
+
+    def ranked_actions(self, obs) -> list[int]:
+        return self._ranked
+
+    def __call__(self, obs) -> int:
+        return self._ranked[0]
+
+
+def run_lookahead(
+    scene: Scene,
+    planner: Lookahead,
+    config: EvaluationConfig = EvaluationConfig(),
+    frame_hook: FrameHook | None = None,
+) -> dict:
+    """One episode of the MJX lookahead planner: strikes until success, out of bounds, a strike
+    that cannot be executed, or the global agent's strike limit. Records how long a decision
+    took (the median over the episode's) and how far the predicted target position after the
+    chosen strike (the best sequence's first) lay from the arm's."""
+    env = MujocoStrikeEnv(scene, config.env_config("global"), config.defaults, frame_hook=frame_hook)
+    episode = _Episode(scene, env, config)
+    guide = planner.guide(scene)
+    seconds, errors = [], []
+    reason = f"goal not reached in {config.global_max_strikes} strikes"
+    for number in range(1, config.global_max_strikes + 1):
+        target, obstacles = env.object_poses()
+        decision = planner.decide(scene, guide, target, obstacles, number)
+        seconds.append(decision.seconds)
+        outcome = episode.strike(_RankedStrikes(decision.ranked), None)
+        if outcome.executed and outcome.action == decision.ranked[0]:
+            errors.append(float(np.linalg.norm(outcome.target_pose[:2] - decision.predicted_xy)))
+        stop = _stop_reason(outcome, number)
+        if stop or outcome.success:
+            reason = stop or ""
+            break
+    return episode.record(
+        "mjx_lookahead",
+        reason,
+        # The median: the first decision of a process includes compiling the rollout.
+        decision_time_s=float(np.median(seconds)),
+        predictions=len(errors),
+        predictions_within_1cm=int(np.sum(np.asarray(errors) <= PREDICTION_TOLERANCE)),
+        planned_path=np.round(guide, 5).tolist(),
+    )
+
+
+# How close a predicted target position must come to the arm's to count as right (metres).
+PREDICTION_TOLERANCE = 0.01
+
+RUNNERS = {"astar_lowlevel": run_astar_lowlevel, "global_rl": run_global, "mjx_lookahead": run_lookahead}

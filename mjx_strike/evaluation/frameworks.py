@@ -1,4 +1,4 @@
-"""The two frameworks an evaluation compares, by name, label and the agent each one's policy is.
+"""The frameworks an evaluation compares, by name, label and the agent each one's policy is.
 
 This module imports nothing heavy, so that a command line can read it before choosing MuJoCo's
 OpenGL backend.
@@ -6,7 +6,10 @@ OpenGL backend.
 
 from mjx_strike.core.tasks import GLOBAL, LOWLEVEL
 
-FRAMEWORKS = ("astar_lowlevel", "global_rl")
-FRAMEWORK_LABELS = {"astar_lowlevel": "A* + low-level RL", "global_rl": "Global RL"}
-# What each framework's policy is: the agent whose checkpoint it loads.
+FRAMEWORKS = ("astar_lowlevel", "global_rl", "mjx_lookahead")
+# The paper's two frameworks: what an evaluation runs unless told otherwise.
+DEFAULT_FRAMEWORKS = ("astar_lowlevel", "global_rl")
+FRAMEWORK_LABELS = {"astar_lowlevel": "A* + low-level RL", "global_rl": "Global RL", "mjx_lookahead": "MJX lookahead"}
+# What each learned framework's policy is: the agent whose checkpoint it loads. The lookahead
+# planner (``evaluation.lookahead``) loads none.
 FRAMEWORK_AGENTS = {"astar_lowlevel": LOWLEVEL, "global_rl": GLOBAL}

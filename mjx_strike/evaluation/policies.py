@@ -23,6 +23,7 @@ import numpy as np
 from mjx_strike.agent import checkpoint, networks
 from mjx_strike.core.strike import NUM_ACTIONS
 from mjx_strike.evaluation.frameworks import FRAMEWORK_AGENTS, FRAMEWORKS
+from mjx_strike.evaluation.lookahead import Lookahead, decision_budget_note
 
 
 def scripted_lowlevel_policy(obs) -> int:
@@ -87,17 +88,25 @@ def load_policy(checkpoint_path, agent: str) -> QPolicy:
     return QPolicy(agent, variables, source=str(checkpoint_path))
 
 
-def framework_policies(frameworks, checkpoints: dict, scripted: bool = False) -> tuple[dict, list[str]]:
+def framework_policies(
+    frameworks, checkpoints: dict, scripted: bool = False, lookahead: Lookahead | None = None
+) -> tuple[dict, list[str]]:
     """({framework: policy}, notes) for the ``frameworks`` asked for, in the order of
-    ``FRAMEWORKS``: each loaded from its file in ``checkpoints`` ({framework: path}), or with
-    ``scripted`` the scripted striker for A* and nothing for global RL (it has no stand-in).
+    ``FRAMEWORKS``: each learned one loaded from its file in ``checkpoints`` ({framework: path}),
+    or with ``scripted`` the scripted striker for A* and nothing for global RL (it has no
+    stand-in); ``mjx_lookahead`` plays the ``lookahead`` planner (it learns nothing).
 
     Raises ``checkpoint.CheckpointError`` naming a file that is missing or does not fit, and
     ValueError when nothing is left to run.
     """
     chosen, notes = {}, []
     for framework in (f for f in FRAMEWORKS if f in frameworks):
-        if not scripted:
+        if framework == "mjx_lookahead":
+            if lookahead is None:
+                raise ValueError("mjx_lookahead needs a lookahead planner")
+            chosen[framework] = lookahead
+            notes.append(f"MJX lookahead: {decision_budget_note(lookahead.config)}")
+        elif not scripted:
             chosen[framework] = load_policy(checkpoints[framework], FRAMEWORK_AGENTS[framework])
         elif framework == "astar_lowlevel":
             chosen[framework] = scripted_lowlevel_policy
@@ -109,9 +118,11 @@ def framework_policies(frameworks, checkpoints: dict, scripted: bool = False) ->
     return chosen, notes
 
 
-def policy_identity(framework: str, checkpoints: dict, scripted: bool) -> str:
-    """What a framework's policy is, for telling runs apart: "scripted", or the SHA-256 of its
-    checkpoint file."""
+def policy_identity(framework: str, checkpoints: dict, scripted: bool, lookahead: Lookahead | None = None) -> str:
+    """What a framework's policy is, for telling runs apart: the lookahead planner's settings,
+    "scripted", or the SHA-256 of its checkpoint file."""
+    if framework == "mjx_lookahead":
+        return repr(lookahead.config)
     if scripted:
         return "scripted"
     return hashlib.sha256(Path(checkpoints[framework]).read_bytes()).hexdigest()

@@ -66,9 +66,14 @@ def format_table(results: dict) -> str:
     ]
     for framework in present:
         s, paper = frameworks[framework], metrics.PAPER_TABLE_I[framework]
-        success = f"{100 * s['success_rate']:>6.1f} {100 * paper['success_rate']:>6.1f}"
-        apd = f"{1e3 * s['avg_apd']:>7.2f} {1e3 * paper['avg_apd']:>6.2f}"
-        aad = f"{s['avg_aad']:>5.2f} {paper['avg_aad']:>5.2f}"
+        if paper is None:
+            paper_success, paper_apd, paper_aad = f"{'-':>6}", f"{'-':>6}", f"{'-':>5}"
+        else:
+            paper_success = f"{100 * paper['success_rate']:>6.1f}"
+            paper_apd, paper_aad = f"{1e3 * paper['avg_apd']:>6.2f}", f"{paper['avg_aad']:>5.2f}"
+        success = f"{100 * s['success_rate']:>6.1f} {paper_success}"
+        apd = f"{1e3 * s['avg_apd']:>7.2f} {paper_apd}"
+        aad = f"{s['avg_aad']:>5.2f} {paper_aad}"
         lines.append(
             f"{FRAMEWORK_LABELS[framework]:<19}|"
             f" {success} {_interval(s, 'success_rate', 100, 0):>11} |"
@@ -99,6 +104,15 @@ def format_table(results: dict) -> str:
         "obstacle moved more than that; not executed: strikes per episode out of reach or onto an "
         "obstacle"
     )
+    if "mjx_lookahead" in present:
+        s = frameworks["mjx_lookahead"]
+        within = s["mean_predictions_within_1cm"] / max(s["mean_predictions"], 1e-12)
+        lines += [
+            "",
+            f"MJX lookahead: {s['mean_decision_time_s']:.2f} s per decision (episodes' medians); the best "
+            f"sequence's predicted first strike put the target within 1 cm of where the arm's did in "
+            f"{100 * within:.0f}% of strikes",
+        ]
     if replicas > 1:
         lines += ["", "Scenes whose replicas spread most in APD x 1e-3 (mean, min to max)"]
         for framework in present:

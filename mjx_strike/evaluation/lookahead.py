@@ -1,0 +1,282 @@
+"""``mjx_lookahead``: a planner that simulates its candidate strikes in batched MJX before making one.
+
+At every strike, from the current poses of the target and the obstacles (sizes known from the
+scene; friction and masses unknown, so drawn ``physics_samples`` times from the training ranges),
+every sequence of ``depth`` strikes runs under every physics sample in one batched MJX rollout of
+the global task's tip model: ``candidates`` first strikes (all 16 by default; otherwise those
+pushing closest to the guide's direction, below) followed by every strike. Each simulated strike is scored by the
+environment's own rule (``rules.strike_outcome``: the goal bonus, the out-of-bounds penalty, and
+the obstacle penalties ``collision_penalty`` per metre and ``obstacle_moved_penalty`` per obstacle
+moved beyond its threshold), with the distance term measured along a guide instead of straight
+to the goal: the A* path of the scene (``planner.plan_path``, planned once per episode), so that progress
+around an obstacle counts as progress. A sequence scores the sum of
+its strikes' rewards (nothing after the goal is reached or the target has left the table),
+averaged over the physics samples; the planner plays the first strike of the best sequence, and
+ranks the first strikes by their best sequence for the evaluation's executable fallback.
+
+The tip model stands in for the arm that executes the strike, so its prediction errs by the
+MJX-to-arm gap (README, parity); each decision records the best sequence's predicted first-strike
+target position, which the episode compares with what the arm then did.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_strike.core import rules
+from mjx_strike.core.strike import NUM_ACTIONS
+from mjx_strike.core.tasks import GLOBAL
+from mjx_strike.envs.mujoco_twin import scene_to_params
+from mjx_strike.envs.strike_env import EnvConfig, StrikeTask
+from mjx_strike.evaluation import astar
+from mjx_strike.evaluation.config import EvaluationConfig
+from mjx_strike.evaluation.planner import plan_path
+from mjx_strike.scene.schema import Scene
+from mjx_strike.sim import model as model_lib
+
+# The guide polyline is padded to a fixed number of points, so that one shape is ever compiled.
+GUIDE_POINTS = 64
+
+
+@dataclasses.dataclass(frozen=True)
+class LookaheadConfig:
+    """How the planner searches. ``depth`` strikes per candidate sequence (16 ** depth sequences),
+    each under ``physics_samples`` draws of friction and masses; ``seed`` makes the draws (and so
+    every decision) repeat. The penalties score a simulated strike as the environment's rule does
+    (per metre of summed obstacle displacement, and per obstacle moved beyond the threshold)."""
+
+    depth: int = 1
+    physics_samples: int = 1
+    candidates: int = NUM_ACTIONS
+    collision_penalty: float = 1000.0
+    obstacle_moved_penalty: float = 50.0
+    obstacle_moved_threshold: float = 0.005
+    seed: int = 0
+
+    def validate(self) -> None:
+        if self.depth not in (1, 2):
+            raise ValueError(f"lookahead depth must be 1 or 2, got {self.depth}")
+        if self.physics_samples < 1:
+            raise ValueError(f"lookahead physics_samples must be >= 1, got {self.physics_samples}")
+        if not 1 <= self.candidates <= NUM_ACTIONS:
+            raise ValueError(f"lookahead candidates must be in [1, {NUM_ACTIONS}], got {self.candidates}")
+
+    @property
+    def sequences(self) -> int:
+        return self.candidates * NUM_ACTIONS ** (self.depth - 1)
+
+
+def _guide_cost_to_go(points, guide, lengths):
+    """Cost to go [...] from points [..., 2] along the guide polyline [P, 2] (segment lengths
+    [P - 1]): the distance to the nearest point of the guide plus the guide's length after it.
+    (The smallest such sum over all segments would be no guide at all: by the triangle
+    inequality it is the straight distance to the guide's end.)"""
+    start, end = guide[:-1], guide[1:]
+    direction = end - start
+    squared = jnp.maximum(jnp.sum(direction**2, -1), 1e-12)
+    offsets = points[..., None, :] - start
+    fraction = jnp.clip(jnp.sum(offsets * direction, -1) / squared, 0.0, 1.0)
+    nearest = start + fraction[..., None] * direction
+    across = jnp.linalg.norm(points[..., None, :] - nearest, axis=-1)
+    after = jnp.cumsum(lengths[::-1])[::-1] - lengths  # length of the segments after each one
+    left = (1.0 - fraction) * lengths + after
+    segment = jnp.argmin(across, axis=-1)
+    pick = lambda values: jnp.take_along_axis(values, segment[..., None], -1)[..., 0]
+    return pick(left) + pick(across)
+
+
+class Lookahead:
+    """The planner of one evaluation process: its MJX task and jitted rollout, built once and
+    reused for every scene (sizes, poses and goals are inputs)."""
+
+    def __init__(self, config: LookaheadConfig = LookaheadConfig(), evaluation: EvaluationConfig = EvaluationConfig()):
+        config.validate()
+        self.config = config
+        self.evaluation = evaluation
+        self.env_config = EnvConfig(
+            task=GLOBAL,
+            goal_threshold=evaluation.goal_threshold,
+            render_heightmap=False,
+            collision_penalty_scale=config.collision_penalty,
+            obstacle_moved_penalty=config.obstacle_moved_penalty,
+            obstacle_moved_threshold=config.obstacle_moved_threshold,
+            # The guide replaces the straight-line distance term (see the module docstring).
+            distance_reward_scale=0.0,
+        )
+        self.task = StrikeTask(self.env_config)
+        self._scores = jax.jit(self._sequence_scores)
+
+    def __getstate__(self) -> dict:
+        # For worker processes: the settings travel, the task and the jitted rollout are rebuilt.
+        return {"config": self.config, "evaluation": self.evaluation}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__(state["config"], state["evaluation"])
+
+    # ------------------------------------------------------------------------------ rollout
+    def _sequence_scores(self, sequences, params, target, obstacles, goal, guide, lengths):
+        """Scores [S] of the sequences [S, depth] averaged over the physics samples (``params``
+        carry a leading [K] axis), and each sequence's predicted target position after its first
+        strike, averaged likewise [S, 2]."""
+        task = self.task
+        # Progress along the guide earns what progress towards the goal earns in training.
+        scale = EnvConfig.distance_reward_scale
+
+        def one(params, actions):
+            data = task.place(params, target, obstacles)
+            score = jnp.zeros(())
+            alive = jnp.ones((), bool)
+            first_xy = target[:2]
+            for step in range(actions.shape[0]):
+                before_target, before_obstacles = task.object_poses(data)
+                data, plan, blocked = task.run_strike(params, data, actions[step])
+                after_target, after_obstacles = task.object_poses(data)
+                outcome = rules.strike_outcome(
+                    self.env_config, before_target, after_target, data.qpos[task.index.target_qpos + 2],
+                    before_obstacles, after_obstacles, goal,
+                )
+                progress = _guide_cost_to_go(before_target[:2], guide, lengths) - _guide_cost_to_go(
+                    after_target[:2], guide, lengths
+                )
+                reward = outcome["reward"] + scale * progress
+                executed = plan.reachable & ~blocked
+                finite = jnp.all(jnp.isfinite(data.qpos))
+                # A first strike the arm cannot make is never chosen; a later one changes nothing.
+                reward = jnp.where(executed | (step > 0), reward, -jnp.inf)
+                reward = jnp.where(finite, reward, -jnp.inf)
+                score = score + jnp.where(alive, reward, 0.0)
+                alive = alive & ~(outcome["success"] | outcome["out_of_bounds"])
+                if step == 0:
+                    first_xy = after_target[:2]
+            return score, first_xy
+
+        per_sample = jax.vmap(lambda p: jax.vmap(lambda a: one(p, a))(sequences))
+        scores, first_xy = per_sample(params)  # [K, S], [K, S, 2]
+        return jnp.mean(scores, 0), jnp.mean(first_xy, 0)
+
+    # ----------------------------------------------------------------------------- decision
+    def first_strikes(self, target, guide, lengths) -> np.ndarray:
+        """The ``candidates`` first strikes [C]: all of them, or those whose push direction lies
+        closest to the direction from the target to the guide one strike's push ahead of it."""
+        if self.config.candidates == NUM_ACTIONS:
+            return np.arange(NUM_ACTIONS, dtype=np.int32)
+        cost = np.asarray(_guide_cost_to_go(jnp.asarray(target[:2], jnp.float32), jnp.asarray(guide, jnp.float32),
+                                            jnp.asarray(lengths, jnp.float32)))
+        arc = np.concatenate([[0.0], np.cumsum(lengths)])  # arc length at each guide point
+        ahead = np.clip(arc[-1] - float(cost) + self.env_config.strike.push_length, 0.0, arc[-1])
+        point = np.array([np.interp(ahead, arc, guide[:, 0]), np.interp(ahead, arc, guide[:, 1])])
+        heading = np.arctan2(*(point - target[:2])[::-1])
+        angles = 2 * np.pi * np.arange(NUM_ACTIONS) / NUM_ACTIONS
+        gap = np.abs((angles - heading + np.pi) % (2 * np.pi) - np.pi)
+        return np.argsort(gap, kind="stable")[: self.config.candidates].astype(np.int32)
+
+    def sequences(self, first) -> np.ndarray:
+        """Every sequence [S, depth] that starts with one of the strikes ``first`` [C]."""
+        rest = np.meshgrid(*[np.arange(NUM_ACTIONS)] * (self.config.depth - 1), indexing="ij")
+        rest = np.stack([g.reshape(-1) for g in rest], -1) if rest else np.zeros((1, 0), np.int64)
+        heads = np.repeat(np.asarray(first), len(rest))
+        return np.concatenate([heads[:, None], np.tile(rest, (len(first), 1))], 1).astype(np.int32)
+
+    def physics_samples(self, scene: Scene, strike_number: int):
+        """The scene's object parameters [K] with friction and masses drawn from the training
+        ranges, from a seed of the planner's seed, the scene's name and the strike's number."""
+        params, _, _ = scene_to_params(scene, self.evaluation.defaults)
+        params = _padded_to_slots(params)
+        digest = hashlib.sha256(f"{self.config.seed}/{scene.name}/{strike_number}".encode()).digest()
+        rng = np.random.default_rng(int.from_bytes(digest[:8], "little"))
+        k, m = self.config.physics_samples, model_lib.NUM_OBSTACLE_SLOTS
+        cfg = self.env_config
+
+        def draw(bounds, shape=()):
+            return rng.uniform(bounds[0], bounds[1], (k, *shape)).astype(np.float32)
+
+        batched = jax.tree.map(lambda leaf: np.repeat(np.asarray(leaf)[None], k, 0), params)
+        return batched.replace(
+            friction=draw(cfg.friction_range),
+            target_mass=draw(cfg.target_mass_range),
+            obstacle_mass=draw(cfg.obstacle_mass_range, (m,)),
+        )
+
+    def guide(self, scene: Scene) -> np.ndarray:
+        """The A* path [GUIDE_POINTS, 2] of the scene as written (the planner's settings of the
+        evaluation), padded with its last point; the straight line where no path is found. It is
+        planned once per episode: replanned from poses inside an obstacle's collision radius, A*
+        first leaves the radius, so the path would swing from one side of the obstacle to the
+        other between strikes."""
+        try:
+            path = np.asarray(plan_path(scene, self.evaluation).path, float)
+        except astar.NoPathError:
+            path = np.array([scene.target_pose[:2], scene.goal[:2]], float)
+        if len(path) > GUIDE_POINTS:
+            raise ValueError(f"scene {scene.name!r}: its A* path has {len(path)} points, more than {GUIDE_POINTS}")
+        return np.concatenate([path, np.repeat(path[-1:], GUIDE_POINTS - len(path), 0)])
+
+    def decide(self, scene: Scene, guide, target, obstacles, strike_number: int) -> Decision:
+        """Rank the first strikes from the current poses (target [3], the scene's obstacles [K, 3])
+        along ``guide`` (:meth:`guide`)."""
+        began = time.perf_counter()
+        lengths = np.linalg.norm(np.diff(guide, axis=0), axis=1)
+        sequences = self.sequences(self.first_strikes(target, guide, lengths))
+        slots = np.zeros((model_lib.NUM_OBSTACLE_SLOTS, 3), np.float32)
+        slots[: len(obstacles)] = obstacles
+        scores, first_xy = self._scores(
+            jnp.asarray(sequences),
+            self.physics_samples(scene, strike_number),
+            jnp.asarray(target, jnp.float32),
+            jnp.asarray(slots),
+            jnp.asarray(scene.goal, jnp.float32),
+            jnp.asarray(guide, jnp.float32),
+            jnp.asarray(lengths, jnp.float32),
+        )
+        scores, first_xy = np.asarray(scores, float), np.asarray(first_xy, float)
+        first = sequences[:, 0]
+        best_per_first = np.full(NUM_ACTIONS, -np.inf)
+        np.maximum.at(best_per_first, first, scores)
+        ranked = [int(a) for a in np.argsort(-best_per_first, kind="stable")]
+        best = int(np.argmax(scores))
+        return Decision(
+            ranked=ranked,
+            best_score=float(scores[best]),
+            predicted_xy=first_xy[best],
+            seconds=time.perf_counter() - began,
+        )
+
+
+@dataclasses.dataclass(frozen=True)
+class Decision:
+    ranked: list[int]  # first strikes, best first
+    best_score: float
+    predicted_xy: np.ndarray  # [2] the best sequence's target position after its first strike
+    seconds: float
+
+
+def _padded_to_slots(params: model_lib.ObjectParams) -> model_lib.ObjectParams:
+    """A scene's parameters with every obstacle slot of the global model, the unused ones absent."""
+    slots = model_lib.NUM_OBSTACLE_SLOTS
+    count = len(params.obstacle_kind)
+    if count == slots:
+        return params
+    pad = slots - count
+    return params.replace(
+        obstacle_kind=np.concatenate([params.obstacle_kind, np.zeros(pad, np.int32)]),
+        obstacle_size=np.concatenate([params.obstacle_size.reshape(-1, 3), np.tile([[0.05, 0.05, 0.04]], (pad, 1))]),
+        obstacle_mass=np.concatenate([params.obstacle_mass, np.full(pad, 0.1)]),
+        obstacle_present=np.concatenate([params.obstacle_present, np.zeros(pad, bool)]),
+    )
+
+
+def decision_budget_note(config: LookaheadConfig) -> str:
+    return (
+        f"{config.candidates} first strikes: {config.sequences} sequences of {config.depth} "
+        f"strike{'s' * (config.depth > 1)} x "
+        f"{config.physics_samples} physics sample{'s' * (config.physics_samples > 1)} = "
+        f"{config.sequences * config.physics_samples} simulated episodes per decision"
+    )
+
+

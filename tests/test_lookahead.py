@@ -1,0 +1,69 @@
+"""The MJX lookahead planner (``evaluation.lookahead``) on the CPU, with a handful of candidates:
+it reaches the goal of an easy shipped scene in plain MuJoCo with the whole arm, and its decisions
+repeat for a fixed seed."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjx_strike import evaluate as evaluate_cli
+from mjx_strike.evaluation.config import EvaluationConfig
+from mjx_strike.evaluation.episodes import run_lookahead
+from mjx_strike.evaluation.lookahead import Lookahead, LookaheadConfig, _guide_cost_to_go
+from mjx_strike.scene import io as scene_io
+
+SHIPPED = scene_io.load_scenes("scenes/paper12.json")
+# s02: the straight path to the goal is free, 27 cm long.
+EASY = next(scene for scene in SHIPPED if scene.name == "s02")
+
+
+@pytest.fixture(scope="module")
+def planner():
+    return Lookahead(LookaheadConfig(candidates=4, physics_samples=1, seed=3))
+
+
+def test_cost_to_go_follows_the_guide_not_the_straight_line():
+    guide = jnp.asarray([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [1.0, 1.0]])
+    lengths = jnp.linalg.norm(jnp.diff(guide, axis=0), axis=1)
+    points = jnp.asarray([[0.0, 0.0], [0.5, 0.0], [0.5, 0.1], [1.0, 0.5], [1.0, 1.0]])
+    np.testing.assert_allclose(_guide_cost_to_go(points, guide, lengths), [2.0, 1.5, 1.6, 0.5, 0.0], atol=1e-6)
+
+
+def test_candidate_first_strikes_push_along_the_guide(planner):
+    guide = planner.guide(EASY)
+    lengths = np.linalg.norm(np.diff(guide, axis=0), axis=1)
+    first = planner.first_strikes(np.asarray(EASY.target_pose), guide, lengths)
+    heading = np.arctan2(*(np.subtract(EASY.goal[:2], EASY.target_pose[:2]))[::-1])
+    angles = 2 * np.pi * first / 16
+    assert len(first) == 4
+    # The free straight path: the four strikes closest to the goal's direction, 22.5 degrees apart.
+    gaps = np.sort(np.abs((angles - heading + np.pi) % (2 * np.pi) - np.pi))
+    assert gaps[0] <= np.pi / 16 + 1e-6 and gaps[-1] <= 2 * np.pi / 8 + 1e-6
+    assert planner.sequences(first).shape == (4, 1)
+
+
+def test_decisions_repeat_for_a_seed_and_the_draws_differ_between_strikes(planner):
+    guide = planner.guide(EASY)
+    poses = np.asarray(EASY.target_pose), np.array([o.pose for o in EASY.obstacles])
+    first = planner.decide(EASY, guide, *poses, strike_number=1)
+    again = planner.decide(EASY, guide, *poses, strike_number=1)
+    assert first.ranked == again.ranked and first.best_score == again.best_score
+    np.testing.assert_array_equal(first.predicted_xy, again.predicted_xy)
+    one, two = planner.physics_samples(EASY, 1), planner.physics_samples(EASY, 2)
+    assert float(one.friction[0]) != float(two.friction[0])
+    assert float(one.friction[0]) == float(planner.physics_samples(EASY, 1).friction[0])
+    assert 0.5 <= float(one.friction[0]) <= 1.1
+
+
+def test_the_planner_reaches_an_easy_shipped_goal_without_moving_obstacles(planner):
+    record = run_lookahead(EASY, planner, EvaluationConfig())
+    assert record["success"], record["reason"]
+    assert record["max_obstacle_displacement"] <= 0.01
+    assert record["predictions"] >= 1 and 0 <= record["predictions_within_1cm"] <= record["predictions"]
+    assert record["decision_time_s"] > 0
+
+
+def test_evaluate_rejects_impossible_lookahead_settings(capsys):
+    assert evaluate_cli.main(["--scenes", "1", "--frameworks", "mjx_lookahead", "--lookahead-samples", "0",
+                              "--json", "unused.json"]) == 2
+    assert "physics_samples must be >= 1" in capsys.readouterr().err
