@@ -91,6 +91,8 @@ def parse_args(argv=None) -> argparse.Namespace:
         f"(default {COLLISION_FREE_THRESHOLD})")
     add("--json", type=Path, default=DEFAULT_JSON, help=f"results file (default {DEFAULT_JSON})")
     add("--video", nargs="?", const="", metavar="SCENE", help="render SCENE's episodes (default: the first scene)")
+    add("--viewer", metavar="SCENE",
+        help="afterwards, replay SCENE's episodes (replica 0) of each framework in MuJoCo's viewer (needs a screen)")
     add("--resume", action="store_true",
         help="go on from an interrupted run of the same command: the episodes it finished are not run again")
     add("--no-progress", action="store_true", help="no progress bar")
@@ -138,6 +140,10 @@ def prepare(args, video_backend, tried):
         hint = "".join(f" (train one with train.py or pass {flag}; --policy scripted runs A* without one)"
                        for flag in missing[:1])
         raise ValueError(f"checkpoint {error}{hint}") from error
+    if args.viewer is not None and args.viewer not in [scene.name for scene in scenes]:
+        raise ValueError(f"--viewer: no scene named {args.viewer!r} (scenes: {', '.join(s.name for s in scenes)})")
+    if args.viewer is not None and args.video is not None:
+        raise ValueError("--viewer and --video cannot be combined: run them one after the other")
     recorders = {}
     if args.video is not None:
         names = [scene.name for scene in scenes]
@@ -161,6 +167,13 @@ def prepare(args, video_backend, tried):
 
 
 def run(args) -> int:
+    if args.viewer is not None:
+        from mjx_strike.evaluation.viewer import display_problem
+
+        problem = display_problem()
+        if problem:
+            print(f"evaluate.py: error: --viewer: {problem}; use --video for a recording instead", file=sys.stderr)
+            return EXIT_USAGE
     video_backend, tried = choose_gl_backend() if args.video is not None else (None, [])
     from mjx_strike.evaluation import episode_log, report, runner
     from mjx_strike.evaluation.outputs import write_results
@@ -175,8 +188,14 @@ def run(args) -> int:
     log = episode_log.EpisodeLog(episode_log.log_path(args.json), identity, resume=bool(finished))
     stamp = {"command": " ".join(["python evaluate.py", *map(shlex.quote, args.argv)]),
              "machine": report.machine_description()}
+    replays = {}
+    if args.viewer is not None:
+        from mjx_strike.evaluation.viewer import ReplayRecorder
+
+        replays = {(args.viewer, framework): ReplayRecorder() for framework in chosen}
     try:
-        results = runner.evaluate(scenes, chosen, config, progress=not args.no_progress, frame_hooks=recorders,
+        results = runner.evaluate(scenes, chosen, config, progress=not args.no_progress,
+                                  frame_hooks={**recorders, **replays},
                                   replicas=args.replicas, workers=args.workers, finished=finished, on_episode=log)
     except runner.EvaluationInterrupted as interrupted:
         log.close()
@@ -192,6 +211,14 @@ def run(args) -> int:
     log.remove()
     print(f"\nevaluated {len(scenes)} scenes x {args.replicas} replicas in {results['wall_clock_s']:.1f} s "
           f"({results['processes']} processes); wrote " + ", ".join(map(str, written)))
+    if replays:
+        from mjx_strike.evaluation.frameworks import FRAMEWORK_LABELS
+        from mjx_strike.evaluation.viewer import replay
+
+        paths = {(record["name"], framework): record.get("planned_path") or []
+                 for framework, summary in results["frameworks"].items()
+                 for scene in summary["per_scene"] for record in scene["replicas"] if record["replica"] == 0}
+        replay({FRAMEWORK_LABELS[f]: (recorder, paths.get((name, f), [])) for (name, f), recorder in replays.items()})
     return 0
 
 
