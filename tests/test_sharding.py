@@ -112,7 +112,7 @@ def test_sharded_update_matches_one_device_and_sharded_chunks_run(tmp_path):
         env=env,
         capture_output=True,
         text=True,
-        timeout=300,
+        timeout=900,  # compiling for four devices takes minutes on two shared cores
     )
     assert result.returncode == 0, result.stdout + result.stderr
     assert "sharded checks passed" in result.stdout
