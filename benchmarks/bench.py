@@ -206,15 +206,16 @@ def bench_arm(impl, num_envs):
         "strikes": 1,
         "substeps_per_strike": substeps,
         "solver_iterations": int(arm.opt.iterations),
+        # Raw stepping is all this case times: it has no environment to compare with its raw step.
         "compile_s": compile_s,
-        "raw_compile_s": compile_s,
+        "raw_compile_s": None,
         "rollout_s": seconds,
         "strikes_per_s": strikes_per_s,
         "physics_steps_per_s": strikes_per_s * substeps,
-        "raw_physics_steps_per_s": strikes_per_s * substeps,
-        "ratio_to_raw": 1.0,
-        "raw_at_rest_physics_steps_per_s": float("nan"),
-        "ratio_to_raw_at_rest": float("nan"),
+        "raw_physics_steps_per_s": None,
+        "ratio_to_raw": None,
+        "raw_at_rest_physics_steps_per_s": None,
+        "ratio_to_raw_at_rest": None,
         "ms_per_batched_physics_step": 1e3 * seconds / substeps,
         "executed_strikes": int(jnp.sum(reachable)),
         "median_target_travel_m": float(jnp.median(travel)),
@@ -237,13 +238,17 @@ def format_table(results) -> str:
         f"{'raw/s':>11s} {'ratio':>5s} {'rest/s':>11s} {'ms/step':>7s} {'vs jax':>6s}"
     ]
     jax_rate = {(r["case"], r["num_envs"]): r["strikes_per_s"] for r in results if r["impl"] == "jax"}
+    def shown(value, spec, width):
+        return f"{'-':>{width}}" if value is None else f"{value:{width}{spec}}"
+
     for r in results:
         base = jax_rate.get((r["case"], r["num_envs"]))
         speedup = f"{r['strikes_per_s'] / base:5.1f}x" if base and r["impl"] != "jax" else "     -"
         lines.append(
             f"{r['impl']:5s} {r['case']:13s} {r['num_envs']:6d} {r['compile_s']:9.1f} {r['strikes_per_s']:10.0f} "
-            f"{r['physics_steps_per_s']:11.0f} {r['raw_physics_steps_per_s']:11.0f} {r['ratio_to_raw']:5.2f} "
-            f"{r['raw_at_rest_physics_steps_per_s']:11.0f} {r['ms_per_batched_physics_step']:7.2f} {speedup}"
+            f"{r['physics_steps_per_s']:11.0f} {shown(r['raw_physics_steps_per_s'], '.0f', 11)} "
+            f"{shown(r['ratio_to_raw'], '.2f', 5)} {shown(r['raw_at_rest_physics_steps_per_s'], '.0f', 11)} "
+            f"{r['ms_per_batched_physics_step']:7.2f} {speedup}"
         )
     return "\n".join(lines)
 
