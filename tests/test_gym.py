@@ -26,6 +26,25 @@ def test_the_environments_pass_gymnasiums_checker(env_id):
     env.close()
 
 
+@pytest.mark.parametrize("env_id", sorted(strike_gym.ENV_IDS.values()))
+def test_a_five_strike_episode_is_truncated_at_its_limit(env_id):
+    env = gymnasium.make(env_id, max_strikes=5)
+    obs, reset_info = env.reset(seed=4)
+    env.action_space.seed(4)
+    for strikes in range(1, 7):  # one past the limit, so that a missing truncation fails here
+        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        assert env.observation_space.contains(obs) and np.isfinite(reward)
+        assert info["obstacle_displacement"].shape == (len(reset_info["scene"].obstacles),)
+        # Terminated marks the goal reached or the target off the table; the limit truncates.
+        assert terminated == (info["success"] or info["out_of_bounds"])
+        assert truncated == (strikes == 5 and not terminated)
+        if terminated or truncated:
+            break
+    else:
+        raise AssertionError("the episode went past its 5-strike limit")
+    env.close()
+
+
 def test_a_seed_draws_the_same_scene_and_the_same_strike_outcome():
     runs = []
     for _ in range(2):
