@@ -136,7 +136,8 @@ def _stop_reason(outcome: StrikeOutcome, strike_number: int) -> str | None:
     return None
 
 
-# The two runners share one signature: RUNNERS maps a framework to its runner.
+# The runners share one signature (scene, the policy or planner, config, frame hook): RUNNERS maps a
+# framework to its runner.
 def run_astar_lowlevel(
     scene: Scene,
     policy: Policy,
