@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from mjx_strike import EnvConfig, StrikeEnv
+from mjx_strike.core import layouts
 from mjx_strike.core.rules import strike_outcome
 from mjx_strike.core.shapes import ShapeKind, bounding_radius
 from mjx_strike.envs.mujoco_twin import MujocoStrikeEnv, scene_to_params
@@ -45,24 +46,63 @@ def test_observation_holds_pose_goal_and_height_map(env, start):
     np.testing.assert_allclose(np.asarray(obs["heightmap"]).max(axis=(1, 2, 3)), tallest, rtol=1e-6)
 
 
-def test_sampled_layouts_do_not_overlap(env):
-    keys = jax.random.split(jax.random.PRNGKey(5), 64)
+def sampled_layouts(env, count=64, seed=5):
+    """Parameters and layouts of ``count`` environments, as reset draws them."""
+    keys = jax.random.split(jax.random.PRNGKey(seed), count)
 
     def layout(key):
         params = env.sample_params(key)
         return params, env.sample_layout(jax.random.fold_in(key, 1), params)
 
     params, (target, obstacles, goal) = jax.jit(jax.vmap(layout))(keys)
+    return params, np.asarray(target), np.asarray(obstacles), np.asarray(goal)
+
+
+def assert_no_overlap(params, target, obstacles, goal):
     target_r = bounding_radius(ShapeKind.BOX, params.target_size)
     obstacle_r = bounding_radius(params.obstacle_kind, params.obstacle_size)
-    centres = np.concatenate([np.asarray(target)[:, None, :2], np.asarray(obstacles)[..., :2]], 1)
+    centres = np.concatenate([target[:, None, :2], obstacles[..., :2]], 1)
     radii = np.concatenate([np.asarray(target_r)[:, None], np.asarray(obstacle_r)], 1)
-    for c, r, g in zip(centres, radii, np.asarray(goal)):
+    for c, r, g in zip(centres, radii, goal):
         for i in range(3):
             assert np.all(np.abs(c[i]) + r[i] <= 0.25 + 1e-6)
             for j in range(i + 1, 3):
                 assert np.linalg.norm(c[i] - c[j]) > r[i] + r[j]
         assert np.all(np.linalg.norm(g[:2] - c[1:], axis=1) > r[0] + r[1:])
+
+
+def test_sampled_layouts_do_not_overlap(env):
+    assert_no_overlap(*sampled_layouts(env))
+
+
+def on_the_straight_path(target, obstacles, goal):
+    """Per layout: whether the first obstacle stands where core.layouts puts a blocker (along
+    the target-to-goal line, close to it) with the goal at a blocked layout's distance."""
+    line = goal[:, :2] - target[:, :2]
+    length = np.linalg.norm(line, axis=1)
+    along = np.sum((obstacles[:, 0, :2] - target[:, :2]) * line, 1) / length**2
+    across = np.abs(np.cross(line, obstacles[:, 0, :2] - target[:, :2])) / length
+    return (
+        (layouts.GOAL_DISTANCE[0] - 1e-6 <= length) & (length <= layouts.GOAL_DISTANCE[1] + 1e-6)
+        & (layouts.BLOCKING_ALONG[0] - 1e-6 <= along) & (along <= layouts.BLOCKING_ALONG[1] + 1e-6)
+        & (across <= layouts.BLOCKING_OFFSET + 1e-6)
+    )
+
+
+def test_blocked_layouts_put_the_first_obstacle_on_the_straight_path(env):
+    blocked = StrikeEnv(EnvConfig(task="global", blocked_fraction=1.0))
+    params, target, obstacles, goal = sampled_layouts(blocked)
+    # A layout with no blocked candidate that fits on the table falls back to a uniform one.
+    assert on_the_straight_path(target, obstacles, goal).mean() >= 0.9
+    assert_no_overlap(params, target, obstacles, goal)
+    # Uniform layouts rarely look like that; half-blocked ones do about half the time.
+    assert on_the_straight_path(*sampled_layouts(env)[1:]).mean() < 0.1
+    share = on_the_straight_path(*sampled_layouts(StrikeEnv(EnvConfig(task="global", blocked_fraction=0.5)))[1:]).mean()
+    assert 0.3 <= share <= 0.7, share
+    with pytest.raises(ValueError, match="blocked_fraction must be in"):
+        EnvConfig(task="global", blocked_fraction=1.5).validate()
+    with pytest.raises(ValueError, match="the low-level one has no obstacles"):
+        EnvConfig(task="lowlevel", blocked_fraction=0.5).validate()
 
 
 # Two scenes of two obstacles each (every obstacle slot filled, as MJX samples them), run in the

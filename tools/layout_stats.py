@@ -8,6 +8,7 @@ whose straight target-to-goal line enters an obstacle's collision radius
 
     python tools/layout_stats.py                        # 400 training layouts, 100 random scenes
     python tools/layout_stats.py --layouts 1000 --random 100 --seed 1
+    python tools/layout_stats.py --blocked-fraction 0.9   # train.py --blocked-fraction 0.9's layouts
 """
 
 from __future__ import annotations
@@ -38,15 +39,18 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--layouts", type=int, default=400, help="training layouts drawn (default 400)")
     parser.add_argument("--layout-seed", type=int, default=0, help="PRNG seed of those draws (default 0)")
+    parser.add_argument("--blocked-fraction", type=float, default=0.0,
+                        help="EnvConfig.blocked_fraction of the training layouts (default 0, train.py's default)")
     parser.add_argument("--random", type=int, default=100, help="evaluate.py --random N scenes (default 100)")
     parser.add_argument("--seed", type=int, default=1, help="evaluate.py --seed of those scenes (default 1)")
     args = parser.parse_args(argv)
     if args.layouts < 1 or args.random < 1:
         parser.error("--layouts and --random must be at least 1")
-    task = StrikeTask(EnvConfig(task=GLOBAL, render_heightmap=False))
+    task = StrikeTask(EnvConfig(task=GLOBAL, render_heightmap=False, blocked_fraction=args.blocked_fraction))
     keys = jax.random.split(jax.random.PRNGKey(args.layout_seed), args.layouts)
     layouts = [sampled_scene(task, key) for key in keys]
-    print(f"training layouts ({args.layouts}, seed {args.layout_seed}): {describe(layouts)}")
+    print(f"training layouts ({args.layouts}, seed {args.layout_seed}, blocked fraction {args.blocked_fraction}): "
+          f"{describe(layouts)}")
     scenes = make_scenes(args.random, args.seed)
     print(f"evaluate.py --random {args.random} --seed {args.seed}: {describe(scenes)}")
     return 0

@@ -45,6 +45,8 @@ class TrainConfig:
     collision_penalty: float = EnvConfig.collision_penalty_scale
     obstacle_moved_penalty: float = EnvConfig.obstacle_moved_penalty
     obstacle_moved_threshold: float = EnvConfig.obstacle_moved_threshold
+    # The global agent's fraction of layouts with the straight path blocked (EnvConfig).
+    blocked_fraction: float = EnvConfig.blocked_fraction
     # The evaluation metric whose best value picks the policy file's snapshot (SELECT_METRICS).
     select_metric: str = "eval_success"
     # The networks may use faster matrix products than the physics, which needs full float32
@@ -72,6 +74,7 @@ class TrainConfig:
             collision_penalty_scale=self.collision_penalty,
             obstacle_moved_penalty=self.obstacle_moved_penalty,
             obstacle_moved_threshold=self.obstacle_moved_threshold,
+            blocked_fraction=self.blocked_fraction,
             render_heightmap=False,
             impl=self.impl,
         )
@@ -214,6 +217,12 @@ SETTINGS = (
         "global agent: reward lost for each obstacle a strike moves further than --obstacle-moved-threshold",
     ),
     ("--obstacle-moved-threshold", "obstacle_moved_threshold", float, "metres; see --obstacle-moved-penalty"),
+    (
+        "--blocked-fraction",
+        "blocked_fraction",
+        float,
+        "global agent: fraction of training layouts whose first obstacle blocks the straight path to the goal",
+    ),
     (
         "--select-metric",
         "select_metric",

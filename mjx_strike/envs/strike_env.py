@@ -20,6 +20,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from mjx_strike.core import layouts
 from mjx_strike.core import strike as strike_lib
 from mjx_strike.core.poses import free_joint_qpos, planar_poses
 from mjx_strike.core.rules import strike_outcome
@@ -30,6 +31,9 @@ from mjx_strike.envs.wrappers import AutoReset, Batched
 from mjx_strike.scene.schema import OBSTACLE_SIZE_RANGES, TARGET_SIZE_RANGES
 from mjx_strike.sim import model as model_lib
 from mjx_strike.sim.mjx_backend import IMPLS, check_impl, data_batch_axes, mjx, quiet_line_search
+
+# Candidate blocked layouts drawn per reset where EnvConfig.blocked_fraction > 0.
+BLOCKED_TRIES = 512
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,6 +63,10 @@ class EnvConfig:
     obstacle_mass_range: tuple[float, float] = (0.05, 0.2)
     # Targets start this far inside the table edge so a first strike cannot push them off.
     start_margin: float = 0.05
+    # Global task: the fraction of layouts whose first obstacle blocks the straight path to a goal
+    # 0.25-0.4 m away, placed as the evaluation's generated scenes place theirs (core.layouts);
+    # the other layouts draw goal and obstacles uniformly over the table.
+    blocked_fraction: float = 0.0
     render_heightmap: bool = True
     # MJX's physics implementation: "jax" runs on every JAX device; "warp" (MuJoCo Warp, an
     # optional install) is faster on NVIDIA GPUs and simulates cylinders as true cylinders.
@@ -76,6 +84,10 @@ class EnvConfig:
             raise ValueError(f"EnvConfig.goal_threshold must be > 0, got {self.goal_threshold}")
         if not self.obstacle_moved_threshold > 0:
             raise ValueError(f"EnvConfig.obstacle_moved_threshold must be > 0, got {self.obstacle_moved_threshold}")
+        if not 0.0 <= self.blocked_fraction <= 1.0:
+            raise ValueError(f"EnvConfig.blocked_fraction must be in [0, 1], got {self.blocked_fraction}")
+        if self.task == LOWLEVEL and self.blocked_fraction > 0:
+            raise ValueError("EnvConfig.blocked_fraction is for the global task; the low-level one has no obstacles")
         for name in ("friction_range", "target_mass_range", "obstacle_mass_range"):
             low, high = getattr(self, name)
             if not 0 < low <= high:
@@ -208,6 +220,12 @@ class StrikeTask:
         obstacle_xy = jax.random.uniform(keys[3], (tries, m, 2), minval=-1.0, maxval=1.0) * obstacle_lim[:, None]
         goal_lim = limit - target_r
         goal_xy = jax.random.uniform(keys[4], (tries, 2), minval=-goal_lim, maxval=goal_lim)
+        if cfg.blocked_fraction > 0:
+            # Blocked candidates first, the uniform ones after: a layout that wants its path blocked
+            # takes the first valid blocked one, and a uniform one where none is valid.
+            wants_blocked, target_xy, obstacle_xy, goal_xy, yaws = self._blocking(
+                keys[5], target_r, obstacle_r, target_lim, target_xy, obstacle_xy, goal_xy, yaws
+            )
         centres = jnp.concatenate([target_xy[:, None], obstacle_xy], 1)  # [tries, 1 + m, 2]
         radii = jnp.concatenate([target_r[None], obstacle_r])
         gap = jnp.linalg.norm(centres[:, :, None] - centres[:, None, :], axis=-1)
@@ -216,11 +234,50 @@ class StrikeTask:
         goal_gap = jnp.linalg.norm(goal_xy[:, None] - obstacle_xy, axis=-1)
         ok = jnp.all(clear, (1, 2)) & jnp.all(goal_gap > target_r + obstacle_r, -1)
         ok &= jnp.linalg.norm(goal_xy - target_xy, axis=-1) > cfg.goal_threshold
+        if cfg.blocked_fraction > 0:  # blocked goals and blockers may fall off the table
+            ok &= jnp.all(jnp.abs(goal_xy) <= goal_lim, -1)
+            ok &= jnp.all(jnp.abs(obstacle_xy) <= obstacle_lim[:, None], (1, 2))
+            ok &= wants_blocked | (jnp.arange(len(ok)) >= len(ok) - tries)
         choice = jnp.argmax(ok)
         target = jnp.concatenate([target_xy[choice], yaws[choice, :1]])
         goal = jnp.concatenate([goal_xy[choice], yaws[choice, 1:2]])
         obstacles = jnp.concatenate([obstacle_xy[choice], yaws[choice, 2:, None]], -1)
         return target, obstacles, goal
+
+    def _blocking(self, key, target_r, obstacle_r, target_lim, target_xy, obstacle_xy, goal_xy, yaws):
+        """Whether the layout wants its path blocked (probability ``blocked_fraction``), and the
+        candidate layouts: BLOCKED_TRIES blocked ones (a goal 0.25-0.4 m from the target, the first
+        obstacle on the line between them where its bounding circle clears the target's at both
+        ends) before the given uniform ones. Few blocked candidates fit on the table (about 5 %),
+        hence their number."""
+        tries = BLOCKED_TRIES
+        keys = jax.random.split(key, 8)
+        wants_blocked = jax.random.bernoulli(keys[0], self.config.blocked_fraction)
+        start = jax.random.uniform(keys[1], (tries, 2), minval=-target_lim, maxval=target_lim)
+        distance = jax.random.uniform(keys[2], (tries, 1), minval=layouts.GOAL_DISTANCE[0],
+                                      maxval=layouts.GOAL_DISTANCE[1])
+        heading = jax.random.uniform(keys[3], (tries,), minval=-jnp.pi, maxval=jnp.pi)
+        direction = jnp.stack([jnp.cos(heading), jnp.sin(heading)], -1)
+        normal = jnp.stack([-jnp.sin(heading), jnp.cos(heading)], -1)
+        goal = start + distance * direction
+        clearance = target_r + obstacle_r[0]
+        low = jnp.maximum(layouts.BLOCKING_ALONG[0], clearance / distance)
+        high = jnp.minimum(layouts.BLOCKING_ALONG[1], 1.0 - clearance / distance)
+        along = low + jax.random.uniform(keys[4], (tries, 1)) * jnp.maximum(high - low, 0.0)
+        offset = jax.random.uniform(keys[5], (tries, 1), minval=-layouts.BLOCKING_OFFSET,
+                                    maxval=layouts.BLOCKING_OFFSET)
+        blocker = start + along * distance * direction + offset * normal
+        others = jax.random.uniform(keys[6], (tries, *obstacle_xy.shape[1:]), minval=-1.0, maxval=1.0)
+        others = others * (TABLE_HALF_EXTENT - obstacle_r)[:, None]
+        obstacles = others.at[:, 0].set(blocker)
+        blocked_yaws = jax.random.uniform(keys[7], (tries, yaws.shape[1]), minval=-jnp.pi, maxval=jnp.pi)
+        return (
+            wants_blocked,
+            jnp.concatenate([start, target_xy]),
+            jnp.concatenate([obstacles, obstacle_xy]),
+            jnp.concatenate([goal, goal_xy]),
+            jnp.concatenate([blocked_yaws, yaws]),
+        )
 
     # ----------------------------------------------------------------------------- physics
     def model_for(self, params):

@@ -13,6 +13,7 @@ from importlib import resources
 
 import numpy as np
 
+from mjx_strike.core import layouts
 from mjx_strike.envs.mujoco_twin import scene_to_params
 from mjx_strike.evaluation import astar
 from mjx_strike.evaluation.planner import plan_path, straight_path_blocked
@@ -30,7 +31,6 @@ _GENERATED_SIZES = {
     "cylinder": {"radius": (0.02, 0.035), "height": (0.03, 0.06)},
 }
 _START_LIMIT = 0.17  # target starts and goals keep their centre this far from the table centre
-_GOAL_DISTANCE = (0.25, 0.40)
 
 
 def _generated_obstacle(rng, pose) -> Obstacle:
@@ -49,7 +49,7 @@ def _try_generated_scene(rng, name: str, blocked: bool) -> Scene | None:
     target_size = tuple(float(rng.uniform(*bounds)) for bounds in scene_lib.TARGET_SIZE_RANGES.values())
     start = rng.uniform(-_START_LIMIT, _START_LIMIT, 2)
     heading = rng.uniform(-math.pi, math.pi)
-    goal = start + rng.uniform(*_GOAL_DISTANCE) * np.array([math.cos(heading), math.sin(heading)])
+    goal = start + rng.uniform(*layouts.GOAL_DISTANCE) * np.array([math.cos(heading), math.sin(heading)])
     if np.any(np.abs(goal) > _START_LIMIT):
         return None
     yaws = rng.uniform(-math.pi, math.pi, 4)
@@ -58,9 +58,10 @@ def _try_generated_scene(rng, name: str, blocked: bool) -> Scene | None:
         if blocked and (index == 0 or rng.random() < 0.5):
             # On or near the straight line, so that it is blocked (the first) or the detour
             # has to weave (the second).
-            along = start + rng.uniform(0.3, 0.7) * (goal - start)
+            along = start + rng.uniform(*layouts.BLOCKING_ALONG) * (goal - start)
             normal = np.array([-math.sin(heading), math.cos(heading)])
-            offset = rng.uniform(-0.03, 0.03) if index == 0 else rng.uniform(-0.09, 0.09)
+            side = layouts.BLOCKING_OFFSET if index == 0 else layouts.WEAVING_OFFSET
+            offset = rng.uniform(-side, side)
             xy = along + offset * normal
         else:
             xy = rng.uniform(-0.2, 0.2, 2)
