@@ -80,8 +80,9 @@ def on_the_straight_path(target, obstacles, goal):
     the target-to-goal line, close to it) with the goal at a blocked layout's distance."""
     line = goal[:, :2] - target[:, :2]
     length = np.linalg.norm(line, axis=1)
-    along = np.sum((obstacles[:, 0, :2] - target[:, :2]) * line, 1) / length**2
-    across = np.abs(np.cross(line, obstacles[:, 0, :2] - target[:, :2])) / length
+    offset = obstacles[:, 0, :2] - target[:, :2]
+    along = np.sum(offset * line, 1) / length**2
+    across = np.abs(line[:, 0] * offset[:, 1] - line[:, 1] * offset[:, 0]) / length
     return (
         (layouts.GOAL_DISTANCE[0] - 1e-6 <= length) & (length <= layouts.GOAL_DISTANCE[1] + 1e-6)
         & (layouts.BLOCKING_ALONG[0] - 1e-6 <= along) & (along <= layouts.BLOCKING_ALONG[1] + 1e-6)
