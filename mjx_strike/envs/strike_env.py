@@ -224,7 +224,7 @@ class StrikeTask:
             # Blocked candidates first, the uniform ones after: a layout that wants its path blocked
             # takes the first valid blocked one, and a uniform one where none is valid.
             wants_blocked, target_xy, obstacle_xy, goal_xy, yaws = self._blocking(
-                keys[5], target_r, obstacle_r, target_lim, target_xy, obstacle_xy, goal_xy, yaws
+                keys[5], target_r, obstacle_r, target_lim, obstacle_lim, target_xy, obstacle_xy, goal_xy, yaws
             )
         centres = jnp.concatenate([target_xy[:, None], obstacle_xy], 1)  # [tries, 1 + m, 2]
         radii = jnp.concatenate([target_r[None], obstacle_r])
@@ -244,7 +244,7 @@ class StrikeTask:
         obstacles = jnp.concatenate([obstacle_xy[choice], yaws[choice, 2:, None]], -1)
         return target, obstacles, goal
 
-    def _blocking(self, key, target_r, obstacle_r, target_lim, target_xy, obstacle_xy, goal_xy, yaws):
+    def _blocking(self, key, target_r, obstacle_r, target_lim, obstacle_lim, target_xy, obstacle_xy, goal_xy, yaws):
         """Whether the layout wants its path blocked (probability ``blocked_fraction``), and the
         candidate layouts: BLOCKED_TRIES blocked ones (a goal 0.25-0.4 m from the target, the first
         obstacle on the line between them where its bounding circle clears the target's at both
@@ -268,7 +268,7 @@ class StrikeTask:
                                     maxval=layouts.BLOCKING_OFFSET)
         blocker = start + along * distance * direction + offset * normal
         others = jax.random.uniform(keys[6], (tries, *obstacle_xy.shape[1:]), minval=-1.0, maxval=1.0)
-        others = others * (TABLE_HALF_EXTENT - obstacle_r)[:, None]
+        others = others * obstacle_lim[:, None]
         obstacles = others.at[:, 0].set(blocker)
         blocked_yaws = jax.random.uniform(keys[7], (tries, yaws.shape[1]), minval=-jnp.pi, maxval=jnp.pi)
         return (
