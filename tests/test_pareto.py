@@ -1,0 +1,76 @@
+"""tools/pareto.py: the Pareto front of success against APD, and the errors for files it cannot plot."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tools"))
+
+import pareto  # noqa: E402
+
+
+def results_file(path, success, collision_free, apd, scenes=("r01", "r02"), replicas=2, framework="global_rl"):
+    figures = {
+        "success_rate": success, "success_rate_ci": [success - 0.1, min(success + 0.1, 1.0)],
+        "collision_free_success_rate": collision_free,
+        "collision_free_success_rate_ci": [max(collision_free - 0.1, 0.0), collision_free + 0.1],
+        "avg_apd": apd, "avg_apd_ci": [0.5 * apd, 1.5 * apd],
+        "paper": {"success_rate": 0.625, "avg_apd": 0.05307, "avg_aad": 0.53},
+    }
+    path.write_text(json.dumps({
+        "frameworks": {framework: figures}, "scenes": [{"name": name} for name in scenes],
+        "num_replicas": replicas, "partial": False,
+    }))
+    return path
+
+
+def test_the_front_keeps_the_points_no_other_beats():
+    points = [
+        {"label": "bulldozer", "success": 1.0, "apd": 0.16},
+        {"label": "careful", "success": 0.9, "apd": 0.01},
+        {"label": "worse", "success": 0.8, "apd": 0.02},  # careful has more success at less APD
+        {"label": "tie", "success": 0.9, "apd": 0.01},  # equal to careful: neither beats the other
+    ]
+    assert pareto.pareto_front(points) == {"bulldozer", "careful", "tie"}
+
+
+def test_the_tool_draws_the_figure_and_prints_the_table(tmp_path):
+    first = results_file(tmp_path / "a.json", 1.0, 0.1, 0.160)
+    second = results_file(tmp_path / "b.json", 0.9, 0.8, 0.010)
+    out = tmp_path / "figures" / "pareto.png"
+    run = subprocess.run([sys.executable, str(ROOT / "tools" / "pareto.py"), "--out", str(out),
+                          f"penalty 100={first}", f"penalty 1000={second}"], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    rows = {line.split("|")[0].strip(): line for line in run.stdout.splitlines() if "|" in line}
+    assert "90.0 [80.0, 100.0]" in rows["penalty 1000"] and "10.00 [5.00, 15.00]" in rows["penalty 1000"]
+    assert rows["penalty 100"].rstrip().endswith("yes") and rows["penalty 1000"].rstrip().endswith("yes")
+
+
+@pytest.mark.parametrize("problem, message", [
+    ("other scenes", "points must share their scenes"),
+    ("no global figures", "no global_rl figures"),
+    ("no label", "expected LABEL=RESULTS.json"),
+    ("same label", "labels repeat"),
+])
+def test_files_that_cannot_share_a_plot_are_refused_with_exit_2(tmp_path, problem, message):
+    good = results_file(tmp_path / "good.json", 1.0, 0.1, 0.16)
+    specs = [f"good={good}"]
+    if problem == "other scenes":
+        specs.append(f"other={results_file(tmp_path / 'other.json', 0.9, 0.8, 0.01, scenes=('s01',))}")
+    elif problem == "no global figures":
+        specs.append(f"astar={results_file(tmp_path / 'astar.json', 1.0, 1.0, 0.004, framework='astar_lowlevel')}")
+    elif problem == "no label":
+        specs.append(str(good))
+    else:
+        specs.append(f"good={good}")
+    out = tmp_path / "pareto.png"
+    run = subprocess.run([sys.executable, str(ROOT / "tools" / "pareto.py"), "--out", str(out), *specs],
+                         capture_output=True, text=True)
+    assert run.returncode == 2
+    assert message in run.stderr
+    assert not out.exists()
