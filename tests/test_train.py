@@ -240,6 +240,19 @@ def test_replay_keeps_the_true_next_observation(trained):
     assert data["truncated"].any()
 
 
+def test_a_restored_state_has_the_types_of_a_fresh_one(trained, tmp_path):
+    # Equal shapes, dtypes and weak types: otherwise the first chunk after a restore (the
+    # sharded test's, a notebook's) compiles the whole training step again.
+    path = tmp_path / "checkpoint"
+    ckpt.save_checkpoint(path, 1, "lowlevel", TINY.to_dict(), checkpoint_tree(trained[0][1]), {"seed": 0})
+    restored = driver.restore_state(trained[0][0], ckpt.read_checkpoint(path))
+    fresh = jax.tree_util.tree_leaves_with_path(trained[0][0])
+    differ = [(jax.tree_util.keystr(key), jax.typeof(a), jax.typeof(b))
+              for (key, a), b in zip(fresh, jax.tree.leaves(restored), strict=True)
+              if jax.typeof(a) != jax.typeof(b)]
+    assert differ == []
+
+
 def test_same_seed_gives_the_same_training(trainer, trained):
     state = trainer.init(jax.random.PRNGKey(0))
     for _ in range(TINY.num_chunks):

@@ -178,7 +178,9 @@ class StrikeTask:
         return model_lib.ObjectParams(
             target_size=target_size,
             target_mass=uniform(keys[5], cfg.target_mass_range),
-            obstacle_kind=jnp.where(is_cylinder, ShapeKind.CYLINDER, ShapeKind.BOX),
+            # int32, not the weak type of two Python ints: a restored checkpoint holds int32, and a
+            # weak-typed field here would make every jitted function compile again for it.
+            obstacle_kind=jnp.where(is_cylinder, ShapeKind.CYLINDER, ShapeKind.BOX).astype(jnp.int32),
             obstacle_size=jnp.where(is_cylinder[:, None], cyl_size, box_size),
             obstacle_mass=uniform(keys[6], cfg.obstacle_mass_range, (m,)),
             obstacle_present=jnp.ones((m,), bool),
