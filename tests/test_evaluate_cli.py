@@ -389,9 +389,12 @@ def test_ctrl_c_keeps_the_finished_episodes_and_resume_finishes_the_run(tmp_path
     results_path = tmp_path / "r.json"
     log_path = tmp_path / "r.episodes.jsonl"
     arguments = ["--scenes", "6", "--replicas", "2", "--workers", "1", "--policy", "scripted", "--no-progress"]
+    # A shell that starts the suite in the background (`cmd &`) leaves SIGINT ignored, and a
+    # Python started with it ignored never turns it into KeyboardInterrupt: restore the default.
     run = subprocess.Popen(
         [sys.executable, str(REPO / "evaluate.py"), *arguments, "--json", str(results_path)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and (not log_path.exists() or len(log_path.read_text().splitlines()) < 4):
