@@ -106,29 +106,31 @@ def draw(path: Path, points: list[dict], targets: dict) -> None:
     figure, axes = plt.subplots(1, 2, figsize=(11, 4.5), sharex=True)
     panels = (("success", "success %"), ("collision_free", "collision-free success %"))
     for ax, (key, title) in zip(axes, panels):
-        for point in points:
+        for index, point in enumerate(points):
+            color = f"C{index % 10}"
             ax.errorbar(
                 1e3 * point["apd"], 100 * point[key],
                 xerr=_error_bars(point["apd"], point["apd_ci"], 1e3),
                 yerr=_error_bars(point[key], point[f"{key}_ci"], 100),
-                fmt="o", capsize=3, markerfacecolor=None if point["label"] in front else "white",
+                fmt="o", capsize=3, color=color, label=point["label"],
+                markerfacecolor=color if point["label"] in front else "white",
             )
-            ax.annotate(point["label"], (1e3 * point["apd"], 100 * point[key]), textcoords="offset points",
-                        xytext=(5, 5), fontsize=8)
         paper = points[0]["paper"]
         if key == "success" and paper:
             ax.plot(1e3 * paper["avg_apd"], 100 * paper["success_rate"], "k*", markersize=12,
                     label="paper's global agent (its 12 scenes)")
-            ax.legend(loc="upper left", fontsize=8)
         ax.axhline(100 * targets[key], color="grey", linestyle="--", linewidth=1)
         ax.axvline(1e3 * targets["apd"], color="grey", linestyle="--", linewidth=1)
         ax.set_xscale("log")  # the settings tried span orders of magnitude of disturbance
+        ax.xaxis.set_major_locator(matplotlib.ticker.LogLocator(subs=(1.0, 2.0, 5.0)))
         ax.xaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%g"))
         ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax.set_xlabel("Average APD x 1e-3, log scale (lower is better)")
         ax.set_ylabel(title)
         ax.set_ylim(-2, 102)
         ax.grid(alpha=0.3)
+    # In the collision-free panel, whose points sit low and to the right, the legend hides none.
+    axes[1].legend(*axes[0].get_legend_handles_labels(), loc="center left", fontsize=8)
     first = points[0]
     figure.suptitle(f"Global RL over the settings tried, {len(first['scenes'])} scenes x {first['replicas']} replicas "
                     f"each, 95 % intervals\nfilled: on the Pareto front of success and APD; dashed: the targets",
