@@ -390,11 +390,13 @@ def test_ctrl_c_keeps_the_finished_episodes_and_resume_finishes_the_run(tmp_path
     log_path = tmp_path / "r.episodes.jsonl"
     arguments = ["--scenes", "6", "--replicas", "2", "--workers", "1", "--policy", "scripted", "--no-progress"]
     # A shell that starts the suite in the background (`cmd &`) leaves SIGINT ignored, and a
-    # Python started with it ignored never turns it into KeyboardInterrupt: restore the default.
+    # Python started with it ignored never turns it into KeyboardInterrupt: the child installs
+    # Python's handler itself before it runs evaluate.py (a preexec_fn would fork a threaded JAX).
+    with_ctrl_c = ("import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+                   "sys.argv = sys.argv[1:]; runpy.run_path(sys.argv[0], run_name='__main__')")
     run = subprocess.Popen(
-        [sys.executable, str(REPO / "evaluate.py"), *arguments, "--json", str(results_path)],
+        [sys.executable, "-c", with_ctrl_c, str(REPO / "evaluate.py"), *arguments, "--json", str(results_path)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and (not log_path.exists() or len(log_path.read_text().splitlines()) < 4):
