@@ -30,6 +30,7 @@ import matplotlib.ticker  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
+from mjx_strike.evaluation.report import format_interval  # noqa: E402
 from mjx_strike.files import atomic_path, check_writable  # noqa: E402
 
 FRAMEWORK = "global_rl"
@@ -142,8 +143,7 @@ def draw(path: Path, points: list[dict], targets: dict) -> None:
 
 
 def _cell(point: dict, key: str, scale: float, digits: int) -> str:
-    low, high = point[f"{key}_ci"]
-    return f"{scale * point[key]:.{digits}f} [{scale * low:.{digits}f}, {scale * high:.{digits}f}]"
+    return f"{scale * point[key]:.{digits}f} {format_interval(point, key, scale, digits)}"
 
 
 def table(points: list[dict]) -> str:

@@ -41,7 +41,8 @@ def machine_description() -> dict:
 
 
 
-def _interval(summary: dict, key: str, scale: float, digits: int) -> str:
+def format_interval(summary: dict, key: str, scale: float, digits: int) -> str:
+    """The 95 % interval of ``summary[key]`` as "[low, high]" in units of ``scale``; "-" where none."""
     low, high = summary.get(f"{key}_ci") or (None, None)
     if low is None:
         return "-"
@@ -76,11 +77,11 @@ def format_table(results: dict) -> str:
         aad = f"{s['avg_aad']:>5.2f} {paper_aad}"
         lines.append(
             f"{FRAMEWORK_LABELS[framework]:<19}|"
-            f" {success} {_interval(s, 'success_rate', 100, 0):>11} |"
+            f" {success} {format_interval(s, 'success_rate', 100, 0):>11} |"
             f" {100 * s['collision_free_success_rate']:>5.1f}"
-            f" {_interval(s, 'collision_free_success_rate', 100, 0):>11} |"
-            f" {apd} {_interval(s, 'avg_apd', 1e3, 1):>15} |"
-            f" {aad} {_interval(s, 'avg_aad', 1, 2):>15}"
+            f" {format_interval(s, 'collision_free_success_rate', 100, 0):>11} |"
+            f" {apd} {format_interval(s, 'avg_apd', 1e3, 1):>15} |"
+            f" {aad} {format_interval(s, 'avg_aad', 1, 2):>15}"
         )
     lines += [
         f"collision-free: the goal reached and no obstacle moved more than {threshold:g} cm",
