@@ -72,7 +72,8 @@ def assert_no_overlap(params, target, obstacles, goal):
 
 
 def test_sampled_layouts_do_not_overlap(env):
-    assert_no_overlap(*sampled_layouts(env))
+    # Enough layouts to catch a sampler that overlaps one in a thousand.
+    assert_no_overlap(*sampled_layouts(env, count=8192))
 
 
 def on_the_straight_path(target, obstacles, goal):

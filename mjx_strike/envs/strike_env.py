@@ -32,6 +32,10 @@ from mjx_strike.scene.schema import OBSTACLE_SIZE_RANGES, TARGET_SIZE_RANGES
 from mjx_strike.sim import model as model_lib
 from mjx_strike.sim.mjx_backend import IMPLS, check_impl, data_batch_axes, mjx, quiet_line_search
 
+# Candidate layouts drawn per reset; where none is valid the first is taken unchecked. Bounding
+# circles of three objects on the 0.5 m table leave few valid places when the sizes drawn are
+# large: 32 candidates left 1 % of layouts overlapping, 128 left 8 in 200,000, 512 none.
+LAYOUT_TRIES = 512
 # Candidate blocked layouts drawn per reset where EnvConfig.blocked_fraction > 0.
 BLOCKED_TRIES = 512
 
@@ -190,13 +194,13 @@ class StrikeTask:
     def sample_layout(self, key, params):
         """Target pose [3], obstacle poses [M, 3] and goal [3], with no two footprints overlapping.
 
-        Uses bounding circles (conservative) and draws a fixed number of candidates, keeping the
-        first valid one, so that sampling has a fixed cost inside jit.
+        Uses bounding circles (conservative) and draws LAYOUT_TRIES candidates, keeping the first
+        valid one, so that sampling has a fixed cost inside jit.
         """
         cfg = self.config
         target_r = bounding_radius(ShapeKind.BOX, params.target_size)
         obstacle_r = bounding_radius(params.obstacle_kind, params.obstacle_size)
-        tries = 32
+        tries = LAYOUT_TRIES
         keys = jax.random.split(key, 6)
         limit = TABLE_HALF_EXTENT
         target_lim = limit - cfg.start_margin - target_r
