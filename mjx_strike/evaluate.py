@@ -76,6 +76,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     lookahead.add_argument("--lookahead-samples", type=int, default=1, metavar="K",
                            help="physics draws (friction, masses) each sequence runs under (default 1)")
     lookahead.add_argument("--lookahead-seed", type=int, default=0, help="seed of those draws (default 0)")
+    lookahead.add_argument("--lookahead-stalled-weight", type=float, default=1.0, metavar="W",
+                           help="where no sequence scores above zero, charge obstacle disturbance at W of its cost "
+                           "(default 1: never relax; 0: follow the A* path through the obstacle)")
     physics = parser.add_argument_group("physics", "set on every scene evaluated, replacing what the scenes give "
                                         "(training ranges: friction 0.5 to 1.1, target 0.1 to 0.4 kg)")
     physics.add_argument("--friction", type=float, help="sliding friction of the objects")
@@ -128,7 +131,8 @@ def prepare(args, video_backend, tried):
 
         planner = Lookahead(
             LookaheadConfig(depth=args.lookahead_depth, physics_samples=args.lookahead_samples,
-                            candidates=args.lookahead_candidates, seed=args.lookahead_seed),
+                            candidates=args.lookahead_candidates, seed=args.lookahead_seed,
+                            stalled_disturbance_weight=args.lookahead_stalled_weight),
             config,
         )
     try:

@@ -9,7 +9,7 @@ import pytest
 from mjx_strike import evaluate as evaluate_cli
 from mjx_strike.evaluation.config import EvaluationConfig
 from mjx_strike.evaluation.episodes import run_lookahead
-from mjx_strike.evaluation.lookahead import Lookahead, LookaheadConfig, _guide_cost_to_go
+from mjx_strike.evaluation.lookahead import Lookahead, LookaheadConfig, _guide_cost_to_go, rank_sequences
 from mjx_strike.scene import io as scene_io
 
 SHIPPED = scene_io.load_scenes("scenes/paper12.json")
@@ -61,9 +61,32 @@ def test_the_planner_reaches_an_easy_shipped_goal_without_moving_obstacles(plann
     assert record["max_obstacle_displacement"] <= 0.01
     assert record["predictions"] >= 1 and 0 <= record["predictions_within_1cm"] <= record["predictions"]
     assert record["decision_time_s"] > 0
+    # A free straight path: some strike always makes progress without disturbing.
+    assert record["stalled_strikes"] == 0
 
 
-def test_evaluate_rejects_impossible_lookahead_settings(capsys):
-    assert evaluate_cli.main(["--scenes", "1", "--frameworks", "mjx_lookahead", "--lookahead-samples", "0",
+def test_a_stalled_decision_relaxes_the_obstacle_penalties():
+    first = np.array([0, 1, 2, 3])
+    # Strike 0 retreats, strike 1 follows the guide through an obstacle, strike 3 cannot be made.
+    disturbance = np.array([0.0, 60.0, 0.0, 0.0])
+    scores = np.array([-1.0, -55.0, -3.0, -np.inf])
+    ranked, best, score, stalled = rank_sequences(first, scores, disturbance, 0.0)
+    assert stalled and ranked[:4] == [1, 0, 2, 3] and best == 1 and score == pytest.approx(5.0)
+    # Half the cost: pushing through still costs more than retreating.
+    ranked, best, _, stalled = rank_sequences(first, scores, disturbance, 0.5)
+    assert stalled and best == 0
+    ranked, best, _, stalled = rank_sequences(first, scores, disturbance, 1.0)
+    assert stalled and best == 0
+    # Where some sequence scores above zero the penalties stand.
+    ranked, best, score, stalled = rank_sequences(first, np.array([0.5, -55.0, -3.0, -np.inf]), disturbance, 0.0)
+    assert not stalled and best == 0 and score == 0.5
+
+
+@pytest.mark.parametrize("flags, message", [
+    (["--lookahead-samples", "0"], "physics_samples must be >= 1"),
+    (["--lookahead-stalled-weight", "1.5"], "stalled_disturbance_weight must be in [0, 1]"),
+])
+def test_evaluate_rejects_impossible_lookahead_settings(capsys, flags, message):
+    assert evaluate_cli.main(["--scenes", "1", "--frameworks", "mjx_lookahead", *flags,
                               "--json", "unused.json"]) == 2
-    assert "physics_samples must be >= 1" in capsys.readouterr().err
+    assert message in capsys.readouterr().err

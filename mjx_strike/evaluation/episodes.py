@@ -225,17 +225,19 @@ def run_lookahead(
 ) -> dict:
     """One episode of the MJX lookahead planner: strikes until success, out of bounds, a strike
     that cannot be executed, or the global agent's strike limit. Records how long a decision
-    took (the median over the episode's) and how far the predicted target position after the
-    chosen strike (the best sequence's first) lay from the arm's."""
+    took (the median over the episode's), how far the predicted target position after the
+    chosen strike (the best sequence's first) lay from the arm's, and how many decisions stalled
+    (``lookahead`` module docstring)."""
     env = MujocoStrikeEnv(scene, config.env_config("global"), config.defaults, frame_hook=frame_hook)
     episode = _Episode(scene, env, config)
     guide = planner.guide(scene)
-    seconds, errors = [], []
+    seconds, errors, stalled = [], [], 0
     reason = f"goal not reached in {config.global_max_strikes} strikes"
     for number in range(1, config.global_max_strikes + 1):
         target, obstacles = env.object_poses()
         decision = planner.decide(scene, guide, target, obstacles, number)
         seconds.append(decision.seconds)
+        stalled += decision.stalled
         outcome = episode.strike(_RankedStrikes(decision.ranked), None)
         if outcome.executed and outcome.action == decision.ranked[0]:
             errors.append(float(np.linalg.norm(outcome.target_pose[:2] - decision.predicted_xy)))
@@ -250,6 +252,7 @@ def run_lookahead(
         decision_time_s=float(np.median(seconds)),
         predictions=len(errors),
         predictions_within_1cm=int(np.sum(np.asarray(errors) <= PREDICTION_TOLERANCE)),
+        stalled_strikes=stalled,
         planned_path=np.round(guide, 5).tolist(),
     )
 

@@ -14,6 +14,13 @@ its strikes' rewards (nothing after the goal is reached or the target has left t
 averaged over the physics samples; the planner plays the first strike of the best sequence, and
 ranks the first strikes by their best sequence for the evaluation's executable fallback.
 
+Where the guide runs into an obstacle (A* with the paper's cost plans through collision radii),
+every strike along it disturbs the obstacle, and a planner that will not pay for that retreats
+and returns until the strikes run out. So where no sequence scores above zero, the decision is
+*stalled*: the sequences are ranked again with their disturbance charged at
+``stalled_disturbance_weight`` of its cost (1 by default: never relax; 0: follow the guide
+through, as the A* striker would).
+
 The tip model stands in for the arm that executes the strike, so its prediction errs by the
 MJX-to-arm gap (README, parity); each decision records the best sequence's predicted first-strike
 target position, which the episode compares with what the arm then did.
@@ -57,6 +64,7 @@ class LookaheadConfig:
     collision_penalty: float = 1000.0
     obstacle_moved_penalty: float = 50.0
     obstacle_moved_threshold: float = 0.005
+    stalled_disturbance_weight: float = 1.0
     seed: int = 0
 
     def validate(self) -> None:
@@ -66,6 +74,10 @@ class LookaheadConfig:
             raise ValueError(f"lookahead physics_samples must be >= 1, got {self.physics_samples}")
         if not 1 <= self.candidates <= NUM_ACTIONS:
             raise ValueError(f"lookahead candidates must be in [1, {NUM_ACTIONS}], got {self.candidates}")
+        if not 0.0 <= self.stalled_disturbance_weight <= 1.0:
+            raise ValueError(
+                f"lookahead stalled_disturbance_weight must be in [0, 1], got {self.stalled_disturbance_weight}"
+            )
 
     @property
     def sequences(self) -> int:
@@ -122,15 +134,16 @@ class Lookahead:
     # ------------------------------------------------------------------------------ rollout
     def _sequence_scores(self, sequences, params, target, obstacles, goal, guide, lengths):
         """Scores [S] of the sequences [S, depth] averaged over the physics samples (``params``
-        carry a leading [K] axis), and each sequence's predicted target position after its first
-        strike, averaged likewise [S, 2]."""
-        task = self.task
+        carry a leading [K] axis), the part of them that the obstacle penalties took [S], and each
+        sequence's predicted target position after its first strike, averaged likewise [S, 2]."""
+        task, cfg = self.task, self.env_config
         # Progress along the guide earns what progress towards the goal earns in training.
         scale = EnvConfig.distance_reward_scale
 
         def one(params, actions):
             data = task.place(params, target, obstacles)
             score = jnp.zeros(())
+            disturbance = jnp.zeros(())
             alive = jnp.ones((), bool)
             first_xy = target[:2]
             for step in range(actions.shape[0]):
@@ -151,14 +164,18 @@ class Lookahead:
                 reward = jnp.where(executed | (step > 0), reward, -jnp.inf)
                 reward = jnp.where(finite, reward, -jnp.inf)
                 score = score + jnp.where(alive, reward, 0.0)
+                moved = jnp.sum(outcome["obstacle_moved"] > cfg.obstacle_moved_threshold)
+                cost = cfg.collision_penalty_scale * outcome["obstacle_displacement"]
+                cost = cost + cfg.obstacle_moved_penalty * moved
+                disturbance = disturbance + jnp.where(alive, cost, 0.0)
                 alive = alive & ~(outcome["success"] | outcome["out_of_bounds"])
                 if step == 0:
                     first_xy = after_target[:2]
-            return score, first_xy
+            return score, disturbance, first_xy
 
         per_sample = jax.vmap(lambda p: jax.vmap(lambda a: one(p, a))(sequences))
-        scores, first_xy = per_sample(params)  # [K, S], [K, S, 2]
-        return jnp.mean(scores, 0), jnp.mean(first_xy, 0)
+        scores, disturbance, first_xy = per_sample(params)  # [K, S], [K, S], [K, S, 2]
+        return jnp.mean(scores, 0), jnp.mean(disturbance, 0), jnp.mean(first_xy, 0)
 
     # ----------------------------------------------------------------------------- decision
     def first_strikes(self, target, guide, lengths) -> np.ndarray:
@@ -225,7 +242,7 @@ class Lookahead:
         sequences = self.sequences(self.first_strikes(target, guide, lengths))
         slots = np.zeros((model_lib.NUM_OBSTACLE_SLOTS, 3), np.float32)
         slots[: len(obstacles)] = obstacles
-        scores, first_xy = self._scores(
+        scores, disturbance, first_xy = self._scores(
             jnp.asarray(sequences),
             self.physics_samples(scene, strike_number),
             jnp.asarray(target, jnp.float32),
@@ -234,26 +251,43 @@ class Lookahead:
             jnp.asarray(guide, jnp.float32),
             jnp.asarray(lengths, jnp.float32),
         )
-        scores, first_xy = np.asarray(scores, float), np.asarray(first_xy, float)
-        first = sequences[:, 0]
-        best_per_first = np.full(NUM_ACTIONS, -np.inf)
-        np.maximum.at(best_per_first, first, scores)
-        ranked = [int(a) for a in np.argsort(-best_per_first, kind="stable")]
-        best = int(np.argmax(scores))
+        ranked, best, score, stalled = rank_sequences(
+            sequences[:, 0], np.asarray(scores, float), np.asarray(disturbance, float),
+            self.config.stalled_disturbance_weight,
+        )
         return Decision(
             ranked=ranked,
-            best_score=float(scores[best]),
-            predicted_xy=first_xy[best],
+            best_score=score,
+            predicted_xy=np.asarray(first_xy, float)[best],
             seconds=time.perf_counter() - began,
+            stalled=stalled,
         )
+
+
+def rank_sequences(first, scores, disturbance, stalled_weight: float):
+    """The first strikes ranked by their best sequence (sequences' first strikes ``first`` [S],
+    ``scores`` [S], the obstacle penalties' part of them ``disturbance`` [S]): (ranked strikes,
+    the best sequence's index, its score, whether the decision stalled: no sequence scored above
+    zero). A stalled decision's scores charge disturbance at ``stalled_weight`` of its cost."""
+    stalled = bool(np.max(scores) <= 0.0)
+    if stalled and stalled_weight < 1.0:
+        # Sequences that cannot be played (-inf) stay unplayable.
+        relief = np.where(np.isfinite(scores), (1.0 - stalled_weight) * disturbance, 0.0)
+        scores = scores + relief
+    best_per_first = np.full(NUM_ACTIONS, -np.inf)
+    np.maximum.at(best_per_first, first, scores)
+    ranked = [int(a) for a in np.argsort(-best_per_first, kind="stable")]
+    best = int(np.argmax(scores))
+    return ranked, best, float(scores[best]), stalled
 
 
 @dataclasses.dataclass(frozen=True)
 class Decision:
     ranked: list[int]  # first strikes, best first
-    best_score: float
+    best_score: float  # as ranked (relaxed where stalled)
     predicted_xy: np.ndarray  # [2] the best sequence's target position after its first strike
     seconds: float
+    stalled: bool  # no sequence scored above zero (module docstring)
 
 
 def _padded_to_slots(params: model_lib.ObjectParams) -> model_lib.ObjectParams:

@@ -114,6 +114,11 @@ def format_table(results: dict) -> str:
             f"sequence's predicted first strike put the target within 1 cm of where the arm's did in "
             f"{100 * within:.0f}% of strikes",
         ]
+        if "mean_stalled_strikes" in s:
+            lines.append(
+                f"{s['mean_stalled_strikes']:.1f} decisions per episode stalled: no candidate sequence scored above "
+                "zero (--lookahead-stalled-weight sets what they charge for disturbance)"
+            )
     if replicas > 1:
         lines += ["", "Scenes whose replicas spread most in APD x 1e-3 (mean, min to max)"]
         for framework in present:
