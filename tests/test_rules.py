@@ -50,11 +50,14 @@ def test_a_fixed_cost_for_each_obstacle_moved_beyond_the_threshold():
     result = outcome(config, (0.0, 0.0, 0.0), (0.0, 0.05, 0.1), obstacles_before=before, obstacles_after=after)
     np.testing.assert_allclose(result["obstacle_moved"], [0.05, 0.01], rtol=1e-5)
     np.testing.assert_allclose(result["reward"], 0.5 - 0.12 - 5.0, rtol=1e-5)
+    # The penalties' part of it, which the lookahead relaxes where it stalls.
+    np.testing.assert_allclose(result["obstacle_penalty"], 0.12 + 5.0, rtol=1e-5)
     both = outcome(config, (0.0, 0.0, 0.0), (0.0, 0.05, 0.1), obstacles_before=before, obstacles_after=before + 0.03)
     np.testing.assert_allclose(both["reward"], 0.5 - 2.0 * 2 * np.hypot(0.03, 0.03) - 10.0, rtol=1e-5)
     low = outcome(dataclasses.replace(config, task="lowlevel"), (0.0, 0.0, 0.0), (0.0, 0.05, 0.1),
                   obstacles_before=before, obstacles_after=after)
     np.testing.assert_allclose(low["reward"], 0.5, rtol=1e-5)
+    assert low["obstacle_penalty"] == 0.0
 
 
 @pytest.mark.parametrize("config", [GLOBAL, LOWLEVEL], ids=["global", "lowlevel"])

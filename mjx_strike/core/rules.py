@@ -14,8 +14,9 @@ def strike_outcome(config, target_before, target_after, target_z, obstacles_befo
     reward scales).
 
     Poses are (x, y, yaw); ``target_z`` is the target centre's height after the strike.
-    Returns a dict of reward, success, out_of_bounds, goal_distance, obstacle_displacement
-    (summed over obstacles) and obstacle_moved (each obstacle's displacement, [M]). Success or out
+    Returns a dict of reward, obstacle_penalty (the part of the reward's cost that disturbing
+    obstacles took), success, out_of_bounds, goal_distance, obstacle_displacement (summed over
+    obstacles) and obstacle_moved (each obstacle's displacement, [M]). Success or out
     of bounds ends the episode. The global task pays for disturbing obstacles in two forms: per
     metre of summed displacement, and a fixed cost for each obstacle moved further than
     ``config.obstacle_moved_threshold`` in the strike.
@@ -30,11 +31,14 @@ def strike_outcome(config, target_before, target_after, target_z, obstacles_befo
     reward = config.distance_reward_scale * (distance_before - distance)
     reward += jnp.where(success, config.goal_reward, 0.0)
     reward -= jnp.where(out_of_bounds, config.out_of_bounds_penalty, 0.0)
+    obstacle_penalty = jnp.zeros(())
     if config.task == GLOBAL:
-        reward -= config.collision_penalty_scale * displacement
-        reward -= config.obstacle_moved_penalty * jnp.sum(moved > config.obstacle_moved_threshold)
+        obstacle_penalty = config.collision_penalty_scale * displacement
+        obstacle_penalty += config.obstacle_moved_penalty * jnp.sum(moved > config.obstacle_moved_threshold)
+    reward -= obstacle_penalty
     return {
         "reward": reward,
+        "obstacle_penalty": obstacle_penalty,
         "success": success,
         "out_of_bounds": out_of_bounds,
         "goal_distance": distance,

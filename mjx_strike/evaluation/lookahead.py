@@ -136,7 +136,7 @@ class Lookahead:
         """Scores [S] of the sequences [S, depth] averaged over the physics samples (``params``
         carry a leading [K] axis), the part of them that the obstacle penalties took [S], and each
         sequence's predicted target position after its first strike, averaged likewise [S, 2]."""
-        task, cfg = self.task, self.env_config
+        task = self.task
         # Progress along the guide earns what progress towards the goal earns in training.
         scale = EnvConfig.distance_reward_scale
 
@@ -164,10 +164,7 @@ class Lookahead:
                 reward = jnp.where(executed | (step > 0), reward, -jnp.inf)
                 reward = jnp.where(finite, reward, -jnp.inf)
                 score = score + jnp.where(alive, reward, 0.0)
-                moved = jnp.sum(outcome["obstacle_moved"] > cfg.obstacle_moved_threshold)
-                cost = cfg.collision_penalty_scale * outcome["obstacle_displacement"]
-                cost = cost + cfg.obstacle_moved_penalty * moved
-                disturbance = disturbance + jnp.where(alive, cost, 0.0)
+                disturbance = disturbance + jnp.where(alive, outcome["obstacle_penalty"], 0.0)
                 alive = alive & ~(outcome["success"] | outcome["out_of_bounds"])
                 if step == 0:
                     first_xy = after_target[:2]
