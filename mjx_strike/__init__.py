@@ -4,7 +4,10 @@ The names below are loaded on first use, so that importing a command-line module
 choose MuJoCo's OpenGL backend before MuJoCo is imported) does not import MuJoCo.
 """
 
+from mjx_strike import xla_setup
 from mjx_strike.lazy import lazy_attributes
+
+xla_setup.apply_flags()
 
 # Name -> module; the same kind of table as in the other lazily loaded package (lazy.py).
 _EXPORTS = {

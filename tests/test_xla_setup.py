@@ -1,0 +1,54 @@
+"""The XLA flags the package sets when imported (``mjx_strike.xla_setup``)."""
+
+import os
+import subprocess
+import sys
+import textwrap
+
+from mjx_strike import xla_setup
+
+FLAG = "--xla_cpu_enable_concurrency_optimized_scheduler"
+
+# Two batched Cholesky factorisations side by side in a loop (five turns: XLA unrolls shorter
+# ones), the pattern of MJX's Newton solver in a batch: on a two-core CPU with XLA's default
+# scheduler this program never returns.
+TWO_FACTORISATIONS = textwrap.dedent(
+    """
+    import mjx_strike  # noqa: F401  (sets the flags before JAX starts)
+    import jax, jax.numpy as jnp
+
+    @jax.jit
+    def factor_twice(a, b):
+        def body(_, total):
+            return total + jnp.linalg.cholesky(a + total * 1e-9).sum() + jnp.linalg.cholesky(b + total * 1e-9).sum()
+        return jax.lax.fori_loop(0, 5, body, 0.0)
+
+    matrices = jnp.broadcast_to(jnp.eye(10) * 4.0, (8192, 10, 10))
+    print(float(factor_twice(matrices, matrices * 4.0)))
+    """
+)
+
+
+def test_flags_are_added_and_a_users_own_setting_is_kept():
+    environ = {"XLA_FLAGS": "--xla_force_host_platform_device_count=4"}
+    xla_setup.apply_flags(environ)
+    assert environ["XLA_FLAGS"] == f"--xla_force_host_platform_device_count=4 {FLAG}=false"
+    xla_setup.apply_flags(environ)
+    assert environ["XLA_FLAGS"].count(FLAG) == 1
+    own = {"XLA_FLAGS": f"{FLAG}=true"}
+    xla_setup.apply_flags(own)
+    assert own["XLA_FLAGS"] == f"{FLAG}=true"
+    empty = {}
+    xla_setup.apply_flags(empty)
+    assert empty["XLA_FLAGS"] == f"{FLAG}=false"
+
+
+def test_batched_factorisations_side_by_side_finish_after_importing_the_package():
+    env = {key: value for key, value in os.environ.items() if key != "XLA_FLAGS"}
+    env["JAX_PLATFORMS"] = "cpu"
+    result = subprocess.run(
+        [sys.executable, "-c", TWO_FACTORISATIONS], env=env, capture_output=True, text=True, timeout=120
+    )
+    assert result.returncode == 0, result.stderr
+    # The factors are 2 I and 4 I: each loop adds 8192 * 10 * (2 + 4), to float32 rounding.
+    assert abs(float(result.stdout.strip().splitlines()[-1]) / (5 * 8192 * 10 * 6) - 1) < 1e-3
