@@ -1,8 +1,11 @@
 """XLA settings the package needs, applied when it is imported: XLA reads its flags once, when
 JAX starts its first backend, so they hold wherever ``mjx_strike`` is imported before the first
-JAX computation (every command of this project does so)."""
+JAX computation (every command of this project does so). Imported later, it warns: the flags
+cannot take effect in that process."""
 
 import os
+import sys
+import warnings
 
 # Name -> value. On a CPU, XLA's concurrency-optimised scheduler lets two batched LAPACK
 # factorisations (MJX's Newton solver factors with Cholesky) run at once inside a loop; each one
@@ -13,9 +16,29 @@ CPU_FLAGS = {"xla_cpu_enable_concurrency_optimized_scheduler": "false"}
 
 
 def apply_flags(environ=os.environ) -> None:
-    """Add ``CPU_FLAGS`` to ``XLA_FLAGS``, leaving any of them that the user set alone."""
+    """Add ``CPU_FLAGS`` to ``XLA_FLAGS``, leaving any of them that the user set alone; warn if
+    JAX has already started a backend, which has read ``XLA_FLAGS`` for good."""
     flags = environ.get("XLA_FLAGS", "")
-    for name, value in CPU_FLAGS.items():
-        if f"--{name}=" not in flags:
-            flags = f"{flags} --{name}={value}".strip()
+    missing = [name for name in CPU_FLAGS if f"--{name}=" not in flags]
+    for name in missing:
+        flags = f"{flags} --{name}={CPU_FLAGS[name]}".strip()
     environ["XLA_FLAGS"] = flags
+    if missing and _jax_backends_started():
+        warnings.warn(
+            "mjx_strike was imported after JAX ran its first computation, so XLA will not see "
+            + ", ".join(f"--{name}={CPU_FLAGS[name]}" for name in missing)
+            + "; on a CPU, batched MJX rollouts can then hang. Import mjx_strike first, or put "
+            "the flags in XLA_FLAGS before starting Python.",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+
+
+def _jax_backends_started() -> bool:
+    # Only a JAX already imported can have started; its check is private, so a JAX without it
+    # is taken as not started rather than failing the import.
+    if "jax" not in sys.modules:
+        return False
+    bridge = sys.modules.get("jax._src.xla_bridge")
+    started = getattr(bridge, "backends_are_initialized", None)
+    return bool(started and started())

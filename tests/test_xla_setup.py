@@ -52,3 +52,16 @@ def test_batched_factorisations_side_by_side_finish_after_importing_the_package(
     assert result.returncode == 0, result.stderr
     # The factors are 2 I and 4 I: each loop adds 8192 * 10 * (2 + 4), to float32 rounding.
     assert abs(float(result.stdout.strip().splitlines()[-1]) / (5 * 8192 * 10 * 6) - 1) < 1e-3
+
+
+def test_importing_after_jax_started_warns_and_importing_first_does_not():
+    env = {key: value for key, value in os.environ.items() if key != "XLA_FLAGS"}
+    env["JAX_PLATFORMS"] = "cpu"
+    late = "import jax.numpy as jnp; jnp.ones(2).block_until_ready(); import mjx_strike"
+    early = "import mjx_strike; import jax.numpy as jnp; jnp.ones(2).block_until_ready()"
+    for program, warned in ((late, True), (early, False)):
+        result = subprocess.run(
+            [sys.executable, "-W", "always", "-c", program], env=env, capture_output=True, text=True, timeout=120
+        )
+        assert result.returncode == 0, result.stderr
+        assert (FLAG in result.stderr and "RuntimeWarning" in result.stderr) == warned, result.stderr
