@@ -1,5 +1,5 @@
-"""The shipped checkpoints still work: A* + the low-level striker on the 12 shipped scenes, with
-replicas, and every shipped file fits its network."""
+"""The shipped checkpoints still work: A* + the low-level striker and the global agent on the 12
+shipped scenes, with replicas, and every shipped file fits its network."""
 
 from pathlib import Path
 
@@ -43,6 +43,36 @@ def test_astar_with_the_shipped_lowlevel_policy_solves_the_shipped_scenes(astar_
     assert summary["success_rate"] >= MIN_SUCCESS, worst
     assert summary["collision_free_success_rate"] >= MIN_COLLISION_FREE, worst
     assert summary["avg_apd"] <= MAX_AVERAGE_APD, worst
+
+
+@pytest.fixture(scope="module")
+def global_on_shipped_scenes():
+    """The shipped global agent on the 12 shipped scenes, 8 replicas each (Table I's global row)."""
+    policy = load_policy(GLOBAL, "global")
+    scenes = load_scenes(evaluation.SCENES_PATH)[:12]
+    results = evaluation.evaluate(scenes, {"global_rl": policy}, replicas=8, progress=False)
+    return results["frameworks"]["global_rl"]
+
+
+# Bounds on the global agent's replica means, measured at 100 % success, 16.7 % collision-free
+# success [5, 45] and Average APD 176.8e-3 to 180.0e-3 (README, Table I, on two CPUs). Its
+# collision-free successes come a whole scene at a time (s02 and s09, 8 of 8 replicas each; 0 of
+# 8 elsewhere), so the margin is one scene: 1/12 of collision-free success, and success may lose
+# a scene's worth of chaotic failures too. The APD bound is the largest scene mean seen (s08,
+# 405.8e-3) spread over one scene's share above the measured mean.
+MIN_GLOBAL_SUCCESS = 11 / 12
+MIN_GLOBAL_COLLISION_FREE = 1 / 12
+MAX_GLOBAL_AVERAGE_APD = 0.180 + 0.406 / 12
+
+
+def test_the_shipped_global_agent_solves_the_shipped_scenes(global_on_shipped_scenes):
+    summary = global_on_shipped_scenes
+    assert summary["num_episodes"] == 96
+    per_scene = [(s["name"], s["success_rate"], s["collision_free_success_rate"], round(s["apd"], 4))
+                 for s in summary["per_scene"]]
+    assert summary["success_rate"] >= MIN_GLOBAL_SUCCESS, per_scene
+    assert summary["collision_free_success_rate"] >= MIN_GLOBAL_COLLISION_FREE, per_scene
+    assert summary["avg_apd"] <= MAX_GLOBAL_AVERAGE_APD, per_scene
 
 
 @pytest.mark.parametrize("path, agent", [(LOWLEVEL, "lowlevel"), (GLOBAL, "global")])
