@@ -17,13 +17,14 @@ CPU_FLAGS = {"xla_cpu_enable_concurrency_optimized_scheduler": "false"}
 
 def apply_flags(environ=os.environ) -> None:
     """Add ``CPU_FLAGS`` to ``XLA_FLAGS``, leaving any of them that the user set alone; warn if
-    JAX has already started a backend, which has read ``XLA_FLAGS`` for good."""
+    they go into this process's environment after JAX has started a backend, which has read
+    ``XLA_FLAGS`` for good."""
     flags = environ.get("XLA_FLAGS", "")
     missing = [name for name in CPU_FLAGS if f"--{name}=" not in flags]
     for name in missing:
         flags = f"{flags} --{name}={CPU_FLAGS[name]}".strip()
     environ["XLA_FLAGS"] = flags
-    if missing and _jax_backends_started():
+    if missing and environ is os.environ and _jax_backends_started():
         warnings.warn(
             "mjx_strike was imported after JAX ran its first computation, so XLA will not see "
             + ", ".join(f"--{name}={CPU_FLAGS[name]}" for name in missing)
