@@ -17,13 +17,17 @@ LOWLEVEL = ROOT / "checkpoints" / "lowlevel.msgpack"
 GLOBAL = ROOT / "checkpoints" / "global.msgpack"
 
 
+def on_shipped_scenes(framework: str, path: Path, agent: str) -> dict:
+    """``framework`` with the shipped ``agent`` policy on the 12 shipped scenes, 8 replicas each:
+    the Table I command."""
+    scenes = load_scenes(evaluation.SCENES_PATH)[:12]
+    results = evaluation.evaluate(scenes, {framework: load_policy(path, agent)}, replicas=8, progress=False)
+    return results["frameworks"][framework]
+
+
 @pytest.fixture(scope="module")
 def astar_on_shipped_scenes():
-    """A* + the shipped striker on the 12 shipped scenes, 8 replicas each: the Table I command."""
-    policy = load_policy(LOWLEVEL, "lowlevel")
-    scenes = load_scenes(evaluation.SCENES_PATH)[:12]
-    results = evaluation.evaluate(scenes, {"astar_lowlevel": policy}, replicas=8, progress=False)
-    return results["frameworks"]["astar_lowlevel"]
+    return on_shipped_scenes("astar_lowlevel", LOWLEVEL, "lowlevel")
 
 
 # Bounds on the replica means, measured at 100 % success, 96.9 % collision-free success
@@ -47,11 +51,7 @@ def test_astar_with_the_shipped_lowlevel_policy_solves_the_shipped_scenes(astar_
 
 @pytest.fixture(scope="module")
 def global_on_shipped_scenes():
-    """The shipped global agent on the 12 shipped scenes, 8 replicas each (Table I's global row)."""
-    policy = load_policy(GLOBAL, "global")
-    scenes = load_scenes(evaluation.SCENES_PATH)[:12]
-    results = evaluation.evaluate(scenes, {"global_rl": policy}, replicas=8, progress=False)
-    return results["frameworks"]["global_rl"]
+    return on_shipped_scenes("global_rl", GLOBAL, "global")
 
 
 # Bounds on the global agent's replica means, measured at 100 % success, 16.7 % collision-free
