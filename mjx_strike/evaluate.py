@@ -17,7 +17,7 @@ scene's episodes (default: the first scene) where an OpenGL backend exists. Bad 
 or empty scene file, a missing or wrong checkpoint, an impossible setting, an output that cannot
 be written) ends with a one-line message and exit code 2 before any episode runs, and writes
 nothing. Every finished episode is logged beside --json (NAME.episodes.jsonl, removed when the
-run completes): Ctrl-C writes the partial results of the scenes whose every replica finished,
+run completes): Ctrl-C or SIGTERM writes the partial results of the scenes whose every replica finished,
 marked partial, and exits 130; the same command with --resume then runs only what is left.
 """
 
@@ -33,6 +33,7 @@ from pathlib import Path
 from mjx_strike.core.rules import COLLISION_FREE_THRESHOLD
 from mjx_strike.evaluation.frameworks import DEFAULT_FRAMEWORKS, FRAMEWORKS
 from mjx_strike.sim.gl_backend import choose_gl_backend
+from mjx_strike.termination import sigterm_as_interrupt
 
 SHIPPED = resources.files("mjx_strike") / "checkpoints"
 DEFAULT_JSON = Path("runs") / "evaluation" / "results.json"
@@ -229,7 +230,8 @@ def run(args) -> int:
 def main(argv=None) -> int:
     args = parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)
-    return run(args)
+    with sigterm_as_interrupt():
+        return run(args)
 
 
 if __name__ == "__main__":

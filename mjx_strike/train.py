@@ -7,7 +7,7 @@
 Writes into --out (default runs/AGENT):
   metrics.jsonl         one JSON record per chunk (strikes, wall-clock, loss, epsilon, evaluation)
   learning_curve.png    evaluation success against strikes and against wall-clock
-  checkpoint/           the whole training state, after every chunk and on Ctrl-C (for --resume)
+  checkpoint/           the whole training state, after every chunk and on Ctrl-C or SIGTERM (for --resume)
   policy.msgpack        the network of the chunk with the best --select-metric so far, to ship
   config.json           the training settings
   throughput.json       with --measure-rollout: training against rollout-only strikes/s
@@ -45,6 +45,7 @@ from mjx_strike.agent import driver
 from mjx_strike.agent.config import SETTINGS, default_config, setting
 from mjx_strike.agent.networks import AGENTS
 from mjx_strike.files import check_writable
+from mjx_strike.termination import sigterm_as_interrupt
 
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
@@ -167,6 +168,7 @@ def main(argv=None) -> int:
     settings = {field: getattr(args, flag[2:].replace("-", "_")) for flag, field, _, _ in SETTINGS}
     out = Path(args.out) if args.out else Path("runs") / (args.agent or "lowlevel")
     with contextlib.ExitStack() as run_scope:
+        run_scope.enter_context(sigterm_as_interrupt())
         try:
             plan = driver.plan_run(
                 out,

@@ -1,5 +1,7 @@
 """Fixtures shared by several test modules."""
 
+import signal
+
 import jax
 import numpy as np
 import pytest
@@ -51,3 +53,20 @@ def policy_files(tmp_path_factory):
 def make_policy_variables():
     """``random_variables``, for tests that compare a loaded policy with its variables."""
     return random_variables
+
+
+class UnhandledSigterm(RuntimeError):
+    """SIGTERM reached the test's own handler: the code under test did not take it over."""
+
+
+@pytest.fixture
+def sigterm_guard():
+    """While the test runs, a SIGTERM that the code under test leaves unhandled raises
+    ``UnhandledSigterm`` instead of ending the test session; the handler is returned."""
+
+    def unhandled(signum, frame):
+        raise UnhandledSigterm
+
+    previous = signal.signal(signal.SIGTERM, unhandled)
+    yield unhandled
+    signal.signal(signal.SIGTERM, previous)

@@ -425,6 +425,28 @@ def test_ctrl_c_keeps_the_finished_episodes_and_resume_finishes_the_run(tmp_path
     assert without_timings(resumed) == without_timings(whole)
 
 
+def test_sigterm_to_the_process_group_keeps_the_finished_episodes(tmp_path):
+    # `timeout` signals its whole process group, the worker processes included: the main
+    # process must be the one that stops the run, and stop it as Ctrl-C does.
+    results_path = tmp_path / "r.json"
+    log_path = tmp_path / "r.episodes.jsonl"
+    run = subprocess.Popen(
+        [sys.executable, str(REPO / "evaluate.py"), "--scenes", "6", "--replicas", "2", "--workers", "2",
+         "--policy", "scripted", "--no-progress", "--json", str(results_path)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+    )
+    deadline = time.monotonic() + 240
+    while time.monotonic() < deadline and (not log_path.exists() or len(log_path.read_text().splitlines()) < 4):
+        time.sleep(0.05)
+    os.killpg(run.pid, signal.SIGTERM)
+    printed, errors = run.communicate(timeout=120)
+    assert run.returncode == 130, errors
+    assert "interrupted after" in printed and "--resume" in printed and "Traceback" not in errors
+    partial = json.loads(results_path.read_text())
+    finished = log_path.read_text().splitlines()[1:]
+    assert partial["partial"] is True and 3 <= len(finished) < 12
+
+
 def test_two_runs_into_one_results_file_leave_one_runs_json_and_png(tmp_path):
     results_path = tmp_path / "r.json"
     runs = [

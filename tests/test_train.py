@@ -6,8 +6,10 @@ runs in-process): compiling MJX on a 2-core CPU costs tens of seconds per progra
 
 import dataclasses
 import os
+import signal
 import subprocess
 import sys
+import time
 from types import SimpleNamespace
 
 import jax
@@ -327,13 +329,15 @@ def test_cli_refuses_impossible_settings_and_writes_nothing(cli, tmp_path, capsy
     assert not out.exists()
 
 
-def test_cli_trains_is_interrupted_and_resumes(cli, trainer, trained, tmp_path, monkeypatch, capsys):
+def test_cli_trains_is_interrupted_and_resumes(cli, trainer, trained, tmp_path, monkeypatch, capsys, sigterm_guard):
     out = tmp_path / "run"
     plot = training_log.plot_learning_curve
 
     def interrupt_after_first_chunk(*args, **kwargs):
         plot(*args, **kwargs)
-        raise KeyboardInterrupt
+        # What `kill` or a batch scheduler sends: the command stops as on Ctrl-C.
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(5)
 
     monkeypatch.setattr(training_log, "plot_learning_curve", interrupt_after_first_chunk)
     assert cli.main([*TINY_FLAGS, "--out", str(out)]) == 130

@@ -68,8 +68,11 @@ _worker_setup: tuple[dict[str, Policy], EvaluationConfig] | None = None
 
 def _start_worker(policies: dict[str, Policy], config: EvaluationConfig) -> None:
     global _worker_setup
-    # Ctrl-C reaches every process of the terminal: the main process alone handles it.
+    # Ctrl-C reaches every process of the terminal, and `timeout` signals its whole process
+    # group: the main process alone handles them (a worker that died first would break the
+    # pool under the main process while it collects what finished).
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     _worker_setup = (policies, config)
 
 
