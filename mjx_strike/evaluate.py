@@ -17,8 +17,9 @@ scene's episodes (default: the first scene) where an OpenGL backend exists. Bad 
 or empty scene file, a missing or wrong checkpoint, an impossible setting, an output that cannot
 be written) ends with a one-line message and exit code 2 before any episode runs, and writes
 nothing. Every finished episode is logged beside --json (NAME.episodes.jsonl, removed when the
-run completes): Ctrl-C or SIGTERM writes the partial results of the scenes whose every replica finished,
-marked partial, and exits 130; the same command with --resume then runs only what is left.
+run completes): Ctrl-C or SIGTERM writes the partial results of the scenes whose every replica
+finished, marked partial, and exits 130; the same command with --resume then runs only what is
+left.
 """
 
 from __future__ import annotations

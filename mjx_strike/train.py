@@ -7,7 +7,7 @@
 Writes into --out (default runs/AGENT):
   metrics.jsonl         one JSON record per chunk (strikes, wall-clock, loss, epsilon, evaluation)
   learning_curve.png    evaluation success against strikes and against wall-clock
-  checkpoint/           the whole training state, after every chunk and on Ctrl-C or SIGTERM (for --resume)
+  checkpoint/           the whole training state, after every chunk and on Ctrl-C or SIGTERM (--resume)
   policy.msgpack        the network of the chunk with the best --select-metric so far, to ship
   config.json           the training settings
   throughput.json       with --measure-rollout: training against rollout-only strikes/s

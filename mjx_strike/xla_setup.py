@@ -38,8 +38,6 @@ def apply_flags(environ=os.environ) -> None:
 def _jax_backends_started() -> bool:
     # Only a JAX already imported can have started; its check is private, so a JAX without it
     # is taken as not started rather than failing the import.
-    if "jax" not in sys.modules:
-        return False
     bridge = sys.modules.get("jax._src.xla_bridge")
     started = getattr(bridge, "backends_are_initialized", None)
     return bool(started and started())
