@@ -9,6 +9,9 @@ Writes into --out (default runs/AGENT):
   learning_curve.png    evaluation success against strikes and against wall-clock
   checkpoint/           the whole training state, after every chunk and on Ctrl-C or SIGTERM (--resume)
   policy.msgpack        the network of the chunk with the best --select-metric so far, to ship
+  snapshots/            with --keep-snapshots, every evaluated network (strikes_N.msgpack, N the
+                        strikes it had trained), to choose among on validation scenes
+                        (select_snapshot.py)
   config.json           the training settings
   throughput.json       with --measure-rollout: training against rollout-only strikes/s
 
@@ -65,6 +68,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--measure-rollout",
         action="store_true",
         help="after training, time rollout-only chunks at the same batch size (throughput.json)",
+    )
+    parser.add_argument(
+        "--keep-snapshots",
+        action="store_true",
+        help="also write every evaluated network to snapshots/strikes_N.msgpack (N: strikes trained), "
+        "to choose among them afterwards (tools/select_snapshot.py)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar (one line per chunk instead)")
     parser.add_argument(
@@ -182,7 +191,7 @@ def main(argv=None) -> int:
             tensorboard = tensorboard_writer(args.tensorboard) if args.tensorboard else None
             report, close = progress_reporter(plan, args.no_progress, tensorboard)
             run_scope.callback(close)
-            result = driver.run_training(plan, report, args.measure_rollout, started_at)
+            result = driver.run_training(plan, report, args.measure_rollout, started_at, args.keep_snapshots)
         except (driver.UsageError, driver.TrainingStopped) as error:
             print(f"train.py: error: {error}", file=sys.stderr)
             return EXIT_USAGE

@@ -340,7 +340,7 @@ def test_cli_trains_is_interrupted_and_resumes(cli, trainer, trained, tmp_path, 
         time.sleep(5)
 
     monkeypatch.setattr(training_log, "plot_learning_curve", interrupt_after_first_chunk)
-    assert cli.main([*TINY_FLAGS, "--out", str(out)]) == 130
+    assert cli.main([*TINY_FLAGS, "--out", str(out), "--keep-snapshots"]) == 130
     monkeypatch.undo()
     assert "interrupted: checkpoint of 12 strikes" in capsys.readouterr().err
     records = training_log.read_records(out / "metrics.jsonl")
@@ -366,7 +366,7 @@ def test_cli_trains_is_interrupted_and_resumes(cli, trainer, trained, tmp_path, 
         metrics_file.write('{"chunk": 2, "str')
 
     # Resuming takes the settings from the checkpoint and ends where an uninterrupted run ends.
-    assert cli.main(["--out", str(out), "--resume", "--no-progress"]) == 0
+    assert cli.main(["--out", str(out), "--resume", "--no-progress", "--keep-snapshots"]) == 0
     records = training_log.read_records(out / "metrics.jsonl")
     assert [r["strikes"] for r in records] == [12, 24]
     assert records[1]["eval_policy_strikes"] == 12 and records[1]["wall_s"] > records[0]["wall_s"]
@@ -386,8 +386,18 @@ def test_cli_trains_is_interrupted_and_resumes(cli, trainer, trained, tmp_path, 
     png = (out / "learning_curve.png").read_bytes()
     assert png.startswith(b"\x89PNG")
     assert sorted(os.listdir(out)) == sorted(
-        ["checkpoint", "config.json", "learning_curve.png", "metrics.jsonl", "policy.msgpack"]
+        ["checkpoint", "config.json", "learning_curve.png", "metrics.jsonl", "policy.msgpack", "snapshots"]
     )
+    # --keep-snapshots keeps every evaluated network, named by the strikes it had trained.
+    snapshots = sorted(os.listdir(out / "snapshots"))
+    assert snapshots == ["strikes_000000000.msgpack", "strikes_000000012.msgpack"]
+    for name, record in zip(snapshots, records, strict=True):
+        metadata = ckpt.read_policy(out / "snapshots" / name)["metadata"]
+        assert metadata["strikes"] == record["eval_policy_strikes"]
+        assert metadata["eval_success"] == record["eval_success"]
+    best_record = max(records, key=lambda r: (r["eval_success"], -r["strikes"]))
+    best_snapshot = out / "snapshots" / f"strikes_{best_record['eval_policy_strikes']:09d}.msgpack"
+    assert (out / "policy.msgpack").read_bytes() == best_snapshot.read_bytes()
 
 
 def error_line(capsys) -> str:

@@ -16,6 +16,7 @@ Files of a run, in its output directory:
   checkpoint/           the whole training state (orbax), after every chunk and on Ctrl-C
   policy.msgpack        the network of the chunk with the best ``select_metric`` so far (ties go to
                         the better success), small enough to ship
+  snapshots/            with ``keep_snapshots``, every evaluated network (``snapshot_path``)
   config.json           the training settings
   throughput.json       with ``measure_rollout``: training against rollout-only strikes/s
 """
@@ -51,6 +52,7 @@ OUTPUT_NAMES = {
     "curve": "learning_curve.png",
     "config": "config.json",
     "throughput": "throughput.json",
+    "snapshots": "snapshots",
 }
 
 
@@ -84,6 +86,12 @@ class TrainingResult:
 
 def output_paths(out: Path) -> dict:
     return {"out": out, **{name: out / file_name for name, file_name in OUTPUT_NAMES.items()}}
+
+
+def snapshot_path(directory: Path, strikes: int) -> Path:
+    """Where ``keep_snapshots`` writes the network evaluated after ``strikes`` training strikes."""
+    directory.mkdir(exist_ok=True)
+    return directory / f"strikes_{strikes:09d}.msgpack"
 
 
 def claim_output(out: Path, run_scope: contextlib.ExitStack) -> None:
@@ -357,10 +365,12 @@ def run_training(
     progress_fn: Callable[[int, dict], None] | None = None,
     measure_rollout_after: bool = False,
     started_at: float | None = None,
+    keep_snapshots: bool = False,
 ) -> TrainingResult:
     """Train ``plan`` to its strike budget (see the module docstring); ``started_at`` is the
-    ``time.perf_counter()`` that wall-clock counts from (default now). Ctrl-C checkpoints the last
-    finished chunk and returns with ``interrupted`` set."""
+    ``time.perf_counter()`` that wall-clock counts from (default now); ``keep_snapshots`` writes
+    every evaluated network, not only the best. Ctrl-C checkpoints the last finished chunk and
+    returns with ``interrupted`` set."""
     config, paths, fns, resumed = plan.config, plan.paths, plan.fns, plan.resumed
     agent = config.agent
     process_start = time.perf_counter() if started_at is None else started_at
@@ -458,23 +468,28 @@ def run_training(
                 record.update(init_s=init_s, compile_s=compile_s)
                 first = False
             training_rates.append(record["strikes_per_s"])
+            policy_metadata = {
+                "select_metric": config.select_metric,
+                config.select_metric: record[config.select_metric],
+                "eval_success": record["eval_success"],
+                "strikes": record["eval_policy_strikes"],
+                "seed": metadata["seed"],
+            }
+            if keep_snapshots:
+                checkpoint_lib.save_policy(
+                    snapshot_path(paths["snapshots"], record["eval_policy_strikes"]),
+                    agent,
+                    policy_variables(state),
+                    config.to_dict(),
+                    policy_metadata,
+                )
             score = (record[config.select_metric], record["eval_success"])
             if score > best:
                 best = score
                 metadata["best_score"] = list(best)
                 metadata["best_eval_success"] = record["eval_success"]
                 checkpoint_lib.save_policy(
-                    paths["policy"],
-                    agent,
-                    policy_variables(state),
-                    config.to_dict(),
-                    {
-                        "select_metric": config.select_metric,
-                        config.select_metric: record[config.select_metric],
-                        "eval_success": record["eval_success"],
-                        "strikes": record["eval_policy_strikes"],
-                        "seed": metadata["seed"],
-                    },
+                    paths["policy"], agent, policy_variables(state), config.to_dict(), policy_metadata
                 )
             state = new_state
             save(state)
