@@ -111,9 +111,10 @@ def prepare(args):
 
 
 def format_row(row: dict) -> str:
-    low, high = row["success_rate_ci"]
+    from mjx_strike.evaluation.report import format_interval
+
     return (f"{row['strikes']:>9} | {row['training_score']:.3f} | {100 * row['success_rate']:5.1f} % "
-            f"[{100 * low:.0f}, {100 * high:.0f}] | {100 * row['collision_free_success_rate']:5.1f} % | "
+            f"{format_interval(row, 'success_rate', 100, 0)} | {100 * row['collision_free_success_rate']:5.1f} % | "
             f"{1e3 * row['avg_apd']:6.2f}")
 
 
@@ -136,6 +137,7 @@ def run(args) -> int:
         "machine": report.machine_description(),
         "run": str(args.run),
         "settings": settings,
+        "framework": selection.AGENT_FRAMEWORKS[candidates[0].agent],
         "metric": metric,
         "training_margin": args.training_margin,
         "snapshots": [],

@@ -69,6 +69,7 @@ def test_the_snapshot_that_validates_best_is_chosen_over_training_s_best(selecte
     assert sorted(rows) == [480, 960]  # the one scored 0.10 in training is outside the margin
     assert rows[960]["success_rate"] == 1.0 and rows[480]["success_rate"] == 0.0
     assert table["chosen"] == "strikes_000000960.msgpack" and table["metric"] == "success"
+    assert table["framework"] == "astar_lowlevel"
     assert table["command"].startswith("python select_snapshot.py")
     assert table["settings"]["replicas"] == 1 and table["machine"]["cpu"]
     content = checkpoint.read_policy(out)
