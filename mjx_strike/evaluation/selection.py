@@ -2,7 +2,7 @@
 
 Training keeps the network of the chunk with the best MJX evaluation (``policy.msgpack``), on
 short random episodes that late in training every snapshot nearly solves: for the paper's-budget
-striker the snapshots of one run score 98 to 99 % there and 66 to 93 % on the shipped scenes.
+striker the snapshots of one run score 96 to 99 % there and 66 to 93 % on the shipped scenes.
 With ``train.py --keep-snapshots`` every evaluated network is kept (``snapshots/``); here each
 candidate runs its framework (A* + low-level RL, or global RL) in plain MuJoCo on validation
 scenes with replicas, and the best by the chosen rate, then the other rate, then the lower
