@@ -73,7 +73,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--keep-snapshots",
         action="store_true",
         help="also write every evaluated network to snapshots/strikes_N.msgpack (N: strikes trained), "
-        "to choose among them afterwards (tools/select_snapshot.py)",
+        "to choose among them afterwards (select_snapshot.py)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar (one line per chunk instead)")
     parser.add_argument(

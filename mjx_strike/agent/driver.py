@@ -89,7 +89,8 @@ def output_paths(out: Path) -> dict:
 
 
 def snapshot_path(directory: Path, strikes: int) -> Path:
-    """Where ``keep_snapshots`` writes the network evaluated after ``strikes`` training strikes."""
+    """Where ``keep_snapshots`` writes the network evaluated after ``strikes`` training strikes
+    (``directory`` is created if missing)."""
     directory.mkdir(exist_ok=True)
     return directory / f"strikes_{strikes:09d}.msgpack"
 
