@@ -48,6 +48,34 @@ def usable_cpus() -> int:
     return os.cpu_count() or 1
 
 
+def add_planner_arguments(parser: argparse.ArgumentParser) -> None:
+    """The A* pipeline's settings, shared by every command that runs it."""
+    add = parser.add_argument
+    add("--collision-weight", type=float, help="planner's collision cost against path length (default 10; paper 1)")
+    add("--planner-clearance", type=float, metavar="METRES",
+        help="added to every collision radius of the planner (default 0.015; the paper's is 0)")
+    add("--waypoint-threshold", type=float, metavar="METRES",
+        help="how close the target must come to an intermediate waypoint before the striker aims at the next "
+        "(default: the 0.05 goal threshold, as the authors did)")
+
+
+def evaluation_config(args, **more):
+    """The ``EvaluationConfig`` of ``add_planner_arguments``' flags and ``more`` settings (None:
+    the default), after checking that --replicas and --workers are at least 1; ValueError naming
+    the flag that is not."""
+    from mjx_strike.evaluation.config import EvaluationConfig
+
+    if args.replicas < 1 or args.workers < 1:
+        flag = "--replicas" if args.replicas < 1 else "--workers"
+        raise ValueError(f"{flag} must be at least 1, got {getattr(args, flag[2:])}")
+    return EvaluationConfig().with_flags(
+        planner_collision_weight=args.collision_weight,
+        planner_clearance=args.planner_clearance,
+        waypoint_threshold=args.waypoint_threshold,
+        **more,
+    )
+
+
 def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     source = parser.add_mutually_exclusive_group()
@@ -64,12 +92,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     add("--policy", choices=("checkpoint", "scripted"), default="checkpoint",
         help="'scripted' replaces the low-level checkpoint by a striker aimed straight at each waypoint; "
         "global RL, which has no such stand-in, is then skipped")
-    add("--collision-weight", type=float, help="planner's collision cost against path length (default 10; paper 1)")
-    add("--planner-clearance", type=float, metavar="METRES",
-        help="added to every collision radius of the planner (default 0.015; the paper's is 0)")
-    add("--waypoint-threshold", type=float, metavar="METRES",
-        help="how close the target must come to an intermediate waypoint before the striker aims at the next "
-        "(default: the 0.05 goal threshold, as the authors did)")
+    add_planner_arguments(parser)
     lookahead = parser.add_argument_group("mjx_lookahead", "the planner that simulates its candidate strikes in MJX")
     lookahead.add_argument("--lookahead-depth", type=int, default=1, choices=(1, 2),
                            help="strikes per candidate sequence: 16 or 256 sequences (default 1)")
@@ -109,20 +132,11 @@ def prepare(args, video_backend, tried):
     recorders, output files, episode log identity, finished episodes)."""
     from mjx_strike.agent.checkpoint import CheckpointError
     from mjx_strike.evaluation import episode_log, policies
-    from mjx_strike.evaluation.config import EvaluationConfig
     from mjx_strike.evaluation.outputs import ResultFiles, check_outputs
     from mjx_strike.evaluation.scene_sets import check_model_fits, scene_set, with_physics
     from mjx_strike.evaluation.video import VideoRecorder
 
-    if args.replicas < 1 or args.workers < 1:
-        flag = "--replicas" if args.replicas < 1 else "--workers"
-        raise ValueError(f"{flag} must be at least 1, got {getattr(args, flag[2:])}")
-    config = EvaluationConfig().with_flags(
-        planner_collision_weight=args.collision_weight,
-        planner_clearance=args.planner_clearance,
-        waypoint_threshold=args.waypoint_threshold,
-        disturbance_threshold=args.disturbance_threshold,
-    )
+    config = evaluation_config(args, disturbance_threshold=args.disturbance_threshold)
     scenes = scene_set(args.scene_file, args.random, args.seed, args.scenes)  # validated as read or drawn
     scenes = with_physics(scenes, args.friction, args.target_mass, args.obstacle_mass)
     check_model_fits(scenes)

@@ -35,7 +35,7 @@ REPORTED_RANDOM_SEED = 1  # the README's random scene set
 
 
 def parse_args(argv=None) -> argparse.Namespace:
-    from mjx_strike.evaluate import usable_cpus
+    from mjx_strike.evaluate import add_planner_arguments, usable_cpus
 
     parser = argparse.ArgumentParser(
         prog="select_snapshot.py", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -53,9 +53,7 @@ def parse_args(argv=None) -> argparse.Namespace:
         help="what ranks the snapshots first (default: success for the striker, collision_free_success for global)")
     add("--training-margin", type=float, default=0.05, metavar="M",
         help="validate the snapshots whose training evaluation is within M of the run's best (default 0.05; 1: all)")
-    add("--collision-weight", type=float, help="planner's collision cost against path length (default 10; paper 1)")
-    add("--planner-clearance", type=float, metavar="METRES", help="added to every collision radius of the planner")
-    add("--waypoint-threshold", type=float, metavar="METRES", help="how close an intermediate waypoint must be reached")
+    add_planner_arguments(parser)
     add("--workers", type=int, default=usable_cpus(), metavar="N", help="processes that run episodes")
     add("--out", type=Path, help="the chosen policy (default RUN/policy_validated.msgpack)")
     add("--json", type=Path, help="the table of every candidate (default RUN/selection.json)")
@@ -66,19 +64,12 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 def prepare(args):
     """(candidates, scenes, config, validation settings, finished rows, notes), checked before any episode."""
+    from mjx_strike.evaluate import evaluation_config
     from mjx_strike.evaluation import selection
-    from mjx_strike.evaluation.config import EvaluationConfig
     from mjx_strike.evaluation.outputs import check_outputs
     from mjx_strike.evaluation.scene_sets import check_model_fits, scene_set
 
-    if args.replicas < 1 or args.workers < 1:
-        flag = "--replicas" if args.replicas < 1 else "--workers"
-        raise ValueError(f"{flag} must be at least 1, got {getattr(args, flag[2:])}")
-    config = EvaluationConfig().with_flags(
-        planner_collision_weight=args.collision_weight,
-        planner_clearance=args.planner_clearance,
-        waypoint_threshold=args.waypoint_threshold,
-    )
+    config = evaluation_config(args)
     random = None if args.scene_file else args.random
     scenes = scene_set(args.scene_file, random, args.seed)
     check_model_fits(scenes)
