@@ -13,6 +13,9 @@ worst: the median within 10 mm (a quarter of the push) and 0.15 rad, three cases
 15 mm, and every push of the twin between 3 and 6 cm.
 """
 
+import sys
+from pathlib import Path
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -21,28 +24,16 @@ import pytest
 from mjx_strike.envs.mujoco_twin import MujocoStrikeEnv, scene_to_params
 from mjx_strike.envs.strike_env import EnvConfig, StrikeEnv
 from mjx_strike.evaluation import metrics
-from mjx_strike.scene.schema import TARGET_SIZE_RANGES, Scene
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
+from arm_parity import parity_cases  # noqa: E402
 
 NUM_CASES = 8
 
 
-def random_cases(seed):
-    rng = np.random.default_rng(seed)
-    cases = []
-    for index in range(NUM_CASES):
-        size = tuple(float(rng.uniform(*bounds)) for bounds in TARGET_SIZE_RANGES.values())
-        pose = (
-            float(rng.uniform(-0.12, 0.12)),
-            float(rng.uniform(-0.12, 0.12)),
-            float(rng.uniform(-np.pi, np.pi)),
-        )
-        cases.append((Scene(f"parity{index}", size, pose, (0.0, 0.0, 0.0), ()), int(rng.integers(16))))
-    return cases
-
-
 @pytest.fixture(scope="module")
 def outcomes():
-    cases = random_cases(seed=5)
+    cases = parity_cases(seed=5, count=NUM_CASES)
     env = StrikeEnv(EnvConfig(task="lowlevel"))
 
     def one_strike(params, target_pose, action):

@@ -222,11 +222,12 @@ class MujocoStrikeEnv:
         self.frame_hook, self.frame_every = frame_hook, frame_every
         self._drive_qpos = np.asarray(self.index.drive_qpos)
         joint_ids = [self.model.joint(name).id for name in model_lib.ARM_JOINTS]
-        self._actuator_ids = np.array(
+        # The actuators of the six arm joints, in model_lib.ARM_JOINTS order.
+        self.arm_actuator_ids = np.array(
             [int(np.flatnonzero(self.model.actuator_trnid[:, 0] == j)[0]) for j in joint_ids]
         )
-        kp = self.model.actuator_gainprm[self._actuator_ids, 0]
-        kv = -self.model.actuator_biasprm[self._actuator_ids, 2]
+        kp = self.model.actuator_gainprm[self.arm_actuator_ids, 0]
+        kv = -self.model.actuator_biasprm[self.arm_actuator_ids, 2]
         damping = self.model.dof_damping[np.asarray(self.index.drive_qvel)]
         # A position servo lags a moving set point by (kv + damping) / kp times its velocity;
         # leading the set point by as much makes the servo a PD tracker of the joint path.
@@ -263,7 +264,7 @@ class MujocoStrikeEnv:
             raise RuntimeError(f"the arm cannot reach its home tip position {model_lib.TIP_HOME}")
         self._q_command = home_q[0]
         qpos[self._drive_qpos] = self._q_command
-        self.data.ctrl[self._actuator_ids] = self._q_command
+        self.data.ctrl[self.arm_actuator_ids] = self._q_command
         mujoco.mj_forward(self.model, self.data)
         self._tip_command = np.asarray(model_lib.TIP_HOME, float)
         self.goal = np.asarray(self.scene.goal, float)
@@ -391,6 +392,13 @@ class MujocoStrikeEnv:
             stroke_start=len(lead_in),
         )
 
+    def servo_controls(self, motion: ArmMotion) -> np.ndarray:
+        """The arm servos' set points [T, 6] that :meth:`step` applies, one row per substep, for
+        an executed ``motion`` planned from the current state: its joint path led by the servos'
+        lag."""
+        velocity = np.diff(np.concatenate([self._q_command[None], motion.joint_path]), axis=0) / self.timestep
+        return motion.joint_path + self._velocity_lead * velocity
+
     def step(self, action: int, motion: ArmMotion | None = None) -> StrikeOutcome:
         """Execute strike ``action`` (0..15) and return what it did. ``motion``: what
         ``plan_motion(action)`` returned since the last strike, for a caller that has it already."""
@@ -404,11 +412,9 @@ class MujocoStrikeEnv:
         target_path = [before_target[:2].copy()]
         if motion.status == "executed":
             path = motion.joint_path
-            velocity = np.diff(np.concatenate([self._q_command[None], path]), axis=0) / self.timestep
-            controls = path + self._velocity_lead * velocity
             qpos = self.data.qpos
-            for ctrl in controls:
-                self.data.ctrl[self._actuator_ids] = ctrl
+            for ctrl in self.servo_controls(motion):
+                self.data.ctrl[self.arm_actuator_ids] = ctrl
                 mujoco.mj_step(self.model, self.data)
                 self._substep_count += 1
                 target_path.append(qpos[idx.target_qpos : idx.target_qpos + 2].copy())
