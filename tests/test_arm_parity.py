@@ -14,17 +14,22 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
 import arm_parity  # noqa: E402
 
+from mjx_strike.envs.mujoco_twin import MujocoStrikeEnv
+
 
 def test_mjx_on_the_twins_arm_ends_where_the_twin_does():
     scene, action = arm_parity.parity_cases(seed=5, count=8)[2]
-    result = arm_parity.compare(scene, action, "jax")
-    position, yaw = arm_parity.gaps(result)
+    result = arm_parity.compare(MujocoStrikeEnv(scene), action, "jax")
+    position, yaw, obstacle = arm_parity.gaps(result)
     push = np.linalg.norm(result["twin"][:2] - result["start"][:2])
     assert 0.03 < push < 0.06, push
     assert position < 0.5e-3, position
     assert yaw < 0.01, yaw
+    assert obstacle == 0.0
 
 
 def test_bad_arguments_exit_2(capsys):
     assert arm_parity.main(["--cases", "0"]) == 2
     assert "--cases must be positive" in capsys.readouterr().err
+    assert arm_parity.main(["--random", "2", "--strikes", "0"]) == 2
+    assert "--strikes must be positive" in capsys.readouterr().err

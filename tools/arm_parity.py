@@ -6,10 +6,13 @@ target's final positions 2.8 to 11.6 mm apart. This separates the two causes: fo
 cases it steps the twin's model (arm, solver settings and all) in MJX from the twin's state with
 the twin's servo set points, substep for substep, and compares the target's final pose with the
 twin's. What remains is the engines' difference alone, the gap that training on the whole arm in
-MJX would leave.
+MJX would leave. With ``--random N`` the cases are N of the evaluation's generated scenes (two
+obstacles each), struck ``--strikes`` times in a row straight at their first obstacle, each strike
+compared from the twin's state: the obstacles' final positions are compared too.
 
     python tools/arm_parity.py                    # the parity test's 8 cases, MJX-JAX
     python tools/arm_parity.py --impl jax warp    # and MuJoCo Warp (on the GPU, or Warp's CPU backend)
+    python tools/arm_parity.py --random 4 --strikes 4 --impl jax warp
 """
 
 from __future__ import annotations
@@ -25,9 +28,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from mjx_strike.core.poses import planar_poses  # noqa: E402
+from mjx_strike.core.strike import NUM_ACTIONS  # noqa: E402
 from mjx_strike.envs.mujoco_twin import MujocoStrikeEnv  # noqa: E402
 from mjx_strike.evaluation import metrics  # noqa: E402
+from mjx_strike.evaluation.scene_sets import make_scenes  # noqa: E402
 from mjx_strike.scene.schema import TARGET_SIZE_RANGES, Scene  # noqa: E402
 from mjx_strike.sim.mjx_backend import IMPLS, check_impl, mjx  # noqa: E402
 
@@ -60,61 +64,108 @@ def _replay(model, data, actuators, controls):
     return jax.lax.scan(substep, data, controls)[0]
 
 
-def compare(scene: Scene, action: int, impl: str) -> dict:
-    """One strike of ``scene`` in the twin and, from the same state, in MJX on the twin's model:
-    the target's start and final poses (x, y, yaw) in both."""
-    twin = MujocoStrikeEnv(scene)
+def strike_at_obstacle(twin: MujocoStrikeEnv, slot: int = 0) -> int:
+    """The strike whose direction is closest to the line from the target to obstacle ``slot``."""
+    target, obstacles = twin.object_poses()
+    heading = np.arctan2(*(obstacles[slot, 1::-1] - target[1::-1]))
+    return int(round(heading / (2 * np.pi / NUM_ACTIONS))) % NUM_ACTIONS
+
+
+def compare(twin: MujocoStrikeEnv, action: int, impl: str) -> dict | None:
+    """Strike ``action`` from the twin's present state, in MJX on the twin's model and then in
+    the twin (which it leaves struck): the objects' start and final poses (x, y, yaw) in both;
+    None where the twin would not execute the strike."""
     motion = twin.plan_motion(action)
     if motion.status != "executed":
-        raise ValueError(f"{scene.name}: strike {action} is {motion.status} in the twin")
+        return None
     controls = jnp.asarray(twin.servo_controls(motion), jnp.float32)
     model = mjx.put_model(twin.model, impl=impl)
     data = mjx.put_data(twin.model, twin.data, impl=impl)
-    start = twin.object_poses()[0]
+    start_target, start_obstacles = twin.object_poses()
     started = time.perf_counter()
     final = _replay(model, data, jnp.asarray(twin.arm_actuator_ids), controls)
-    a = twin.index.target_qpos
-    mjx_pose = np.asarray(planar_poses(final.qpos[a : a + 7]), float)
+    mjx_target, mjx_obstacles = twin.object_poses(np.asarray(final.qpos, float))
     elapsed = time.perf_counter() - started
-    return {"start": start, "twin": twin.step(action, motion).target_pose, "mjx": mjx_pose, "seconds": elapsed}
+    outcome = twin.step(action, motion)
+    return {
+        "start": start_target,
+        "twin": outcome.target_pose,
+        "mjx": mjx_target,
+        "start_obstacles": start_obstacles,
+        "twin_obstacles": outcome.obstacle_poses,
+        "mjx_obstacles": mjx_obstacles,
+        "seconds": elapsed,
+    }
 
 
-def gaps(result: dict) -> tuple[float, float]:
-    """Position gap (m) and yaw gap (rad) between the twin's and MJX's final target poses."""
+def gaps(result: dict) -> tuple[float, float, float]:
+    """Between the twin's and MJX's final poses: the target's position gap (m) and yaw gap (rad),
+    and the largest obstacle position gap (m; 0 without obstacles)."""
     position = float(np.linalg.norm(result["mjx"][:2] - result["twin"][:2]))
-    return position, float(metrics.yaw_change(result["mjx"][2], result["twin"][2]))
+    yaw = float(metrics.yaw_change(result["mjx"][2], result["twin"][2]))
+    obstacle = np.linalg.norm(result["mjx_obstacles"][:, :2] - result["twin_obstacles"][:, :2], axis=1)
+    return position, yaw, float(obstacle.max(initial=0.0))
+
+
+def compared_strikes(args, impl: str):
+    """(case name, action, result) of every strike that the chosen cases execute."""
+    if args.random is None:
+        for scene, action in parity_cases(args.seed, args.cases):
+            result = compare(MujocoStrikeEnv(scene), action, impl)
+            if result is not None:
+                yield scene.name, action, result
+        return
+    for scene in make_scenes(args.random, args.seed):
+        twin = MujocoStrikeEnv(scene)
+        for strike in range(args.strikes):
+            action = strike_at_obstacle(twin)
+            result = compare(twin, action, impl)
+            if result is None:
+                break
+            yield f"{scene.name}.{strike}", action, result
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--impl", nargs="+", default=["jax"], choices=IMPLS, help="MJX implementations to compare")
-    parser.add_argument("--cases", type=int, default=8, help="number of cases (default 8, as the parity test)")
-    parser.add_argument("--seed", type=int, default=5, help="seed of the cases (default 5, the parity test's)")
+    parser.add_argument("--cases", type=int, default=8, help="parity cases (default 8, as the parity test)")
+    parser.add_argument("--random", type=int, default=None, metavar="N",
+                        help="instead, N generated scenes with obstacles, struck at their first obstacle")
+    parser.add_argument("--strikes", type=int, default=4, help="strikes in a row on each --random scene (default 4)")
+    parser.add_argument("--seed", type=int, default=5, help="seed of the cases or scenes (default 5)")
     args = parser.parse_args(argv)
     try:
-        if args.cases < 1:
-            raise ValueError(f"--cases must be positive, got {args.cases}")
+        for name in ("cases", "strikes", "random"):
+            value = getattr(args, name)
+            if value is not None and value < 1:
+                raise ValueError(f"--{name} must be positive, got {value}")
         for impl in args.impl:
             check_impl(impl)
     except ValueError as error:
         print(f"arm_parity.py: error: {error}", file=sys.stderr)
         return EXIT_USAGE
-    cases = parity_cases(args.seed, args.cases)
     for impl in args.impl:
         print(f"\nMJX {impl} on the twin's arm model ({jax.devices()[0].device_kind})")
-        print("case     | strike |  gap mm | yaw gap rad | push twin mm | push MJX mm | s")
-        position_gaps, yaw_gaps = [], []
-        for scene, action in cases:
-            result = compare(scene, action, impl)
-            position, yaw = gaps(result)
-            position_gaps.append(position)
+        print("case     | strike |  gap mm | yaw gap rad | push twin mm | push MJX mm | obstacle gap mm | "
+              "obstacles moved (twin) mm | s")
+        target_gaps, yaw_gaps, obstacle_gaps = [], [], []
+        for name, action, result in compared_strikes(args, impl):
+            position, yaw, obstacle = gaps(result)
+            target_gaps.append(position)
             yaw_gaps.append(yaw)
+            obstacle_gaps.append(obstacle)
             push_twin = np.linalg.norm(result["twin"][:2] - result["start"][:2])
             push_mjx = np.linalg.norm(result["mjx"][:2] - result["start"][:2])
-            print(f"{scene.name:<8} | {action:>6} | {1e3 * position:7.3f} | {yaw:11.3f} | {1e3 * push_twin:12.1f} | "
-                  f"{1e3 * push_mjx:11.1f} | {result['seconds']:.0f}", flush=True)
-        print(f"median gap {1e3 * np.median(position_gaps):.3f} mm (largest {1e3 * max(position_gaps):.3f}), "
-              f"median yaw gap {np.median(yaw_gaps):.3f} rad over {len(cases)} cases")
+            moved = np.linalg.norm(result["twin_obstacles"][:, :2] - result["start_obstacles"][:, :2], axis=1).sum()
+            print(f"{name:<8} | {action:>6} | {1e3 * position:7.3f} | {yaw:11.3f} | {1e3 * push_twin:12.1f} | "
+                  f"{1e3 * push_mjx:11.1f} | {1e3 * obstacle:15.3f} | {1e3 * moved:25.1f} | {result['seconds']:.0f}",
+                  flush=True)
+        if not target_gaps:
+            print("no strike was executed")
+            continue
+        print(f"target: median gap {1e3 * np.median(target_gaps):.3f} mm (largest {1e3 * max(target_gaps):.3f}), "
+              f"median yaw gap {np.median(yaw_gaps):.3f} rad; obstacles: largest gap "
+              f"{1e3 * max(obstacle_gaps):.3f} mm; over {len(target_gaps)} strikes")
     return 0
 
 

@@ -289,9 +289,11 @@ class MujocoStrikeEnv:
         """Strike towards another goal (x, y, yaw), e.g. the next waypoint of a plan."""
         self.goal = np.asarray(goal, float).reshape(3)
 
-    def object_poses(self) -> tuple[np.ndarray, np.ndarray]:
-        """Target pose [3] and the present obstacles' poses [K, 3]."""
-        free = np.array([self.data.qpos[adr : adr + 7] for adr in self._object_qpos])
+    def object_poses(self, qpos: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Target pose [3] and the present obstacles' poses [K, 3], now or in ``qpos`` (of this
+        model, e.g. from MJX)."""
+        qpos = self.data.qpos if qpos is None else np.asarray(qpos)
+        free = np.array([qpos[adr : adr + 7] for adr in self._object_qpos])
         poses = np.concatenate([free[:, :2], np.asarray(yaw_of_quaternion(free[:, 3:7]))[:, None]], 1)
         return poses[0], poses[1:]
 
