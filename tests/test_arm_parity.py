@@ -14,7 +14,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
 import arm_parity  # noqa: E402
 
+from mjx_strike.core import strike
 from mjx_strike.envs.mujoco_twin import MujocoStrikeEnv
+from mjx_strike.evaluation.scene_sets import make_scenes
 
 
 def test_mjx_on_the_twins_arm_ends_where_the_twin_does():
@@ -26,6 +28,14 @@ def test_mjx_on_the_twins_arm_ends_where_the_twin_does():
     assert position < 0.5e-3, position
     assert yaw < 0.01, yaw
     assert obstacle == 0.0
+
+
+def test_random_scenes_are_struck_at_their_first_obstacle():
+    twin = MujocoStrikeEnv(make_scenes(1, seed=5)[0])
+    target, obstacles = twin.object_poses()
+    to_obstacle = obstacles[0, :2] - target[:2]
+    direction = np.asarray(strike.push_direction(arm_parity.strike_at_obstacle(twin)))
+    assert direction @ to_obstacle / np.linalg.norm(to_obstacle) >= np.cos(np.pi / strike.NUM_ACTIONS) - 1e-6
 
 
 def test_bad_arguments_exit_2(capsys):

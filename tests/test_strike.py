@@ -106,3 +106,10 @@ def test_contact_point_is_the_lowest_torque_allowed_point_on_random_poses():
         i = int(select(pose, size, strike.push_direction(action)))
         assert allowed[i], (pose, action, i)
         assert torque[i] <= best + 1e-6, (pose, action, i, torque[i], best)
+
+
+def test_nearest_action_is_the_push_direction_closest_to_a_heading():
+    for heading in np.linspace(-2 * np.pi, 2 * np.pi, 97):
+        direction = np.asarray(strike.push_direction(strike.nearest_action(heading)))
+        gap = np.arccos(np.clip(direction @ [np.cos(heading), np.sin(heading)], -1, 1))
+        assert gap <= np.pi / strike.NUM_ACTIONS + 1e-6, (heading, gap)

@@ -28,7 +28,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from mjx_strike.core.strike import NUM_ACTIONS  # noqa: E402
+from mjx_strike.core.strike import nearest_action  # noqa: E402
 from mjx_strike.envs.mujoco_twin import MujocoStrikeEnv  # noqa: E402
 from mjx_strike.evaluation import metrics  # noqa: E402
 from mjx_strike.evaluation.scene_sets import make_scenes  # noqa: E402
@@ -67,8 +67,7 @@ def _replay(model, data, actuators, controls):
 def strike_at_obstacle(twin: MujocoStrikeEnv, slot: int = 0) -> int:
     """The strike whose direction is closest to the line from the target to obstacle ``slot``."""
     target, obstacles = twin.object_poses()
-    heading = np.arctan2(*(obstacles[slot, 1::-1] - target[1::-1]))
-    return int(round(heading / (2 * np.pi / NUM_ACTIONS))) % NUM_ACTIONS
+    return nearest_action(float(np.arctan2(*(obstacles[slot, 1::-1] - target[1::-1]))))
 
 
 def compare(twin: MujocoStrikeEnv, action: int, impl: str) -> dict | None:

@@ -97,6 +97,11 @@ def push_direction(action):
     return jnp.stack([jnp.cos(angle), jnp.sin(angle)], -1)
 
 
+def nearest_action(heading: float) -> int:
+    """The strike whose push direction (:func:`push_direction`) is closest to ``heading`` (rad)."""
+    return int(round(heading / (2 * math.pi / NUM_ACTIONS))) % NUM_ACTIONS
+
+
 def rotation_2d(yaw):
     c, s = jnp.cos(yaw), jnp.sin(yaw)
     return jnp.stack([jnp.stack([c, -s], -1), jnp.stack([s, c], -1)], -2)

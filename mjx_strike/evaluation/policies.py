@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_strike.agent import checkpoint, networks
-from mjx_strike.core.strike import NUM_ACTIONS
+from mjx_strike.core.strike import nearest_action
 from mjx_strike.evaluation.frameworks import FRAMEWORK_AGENTS, FRAMEWORKS
 from mjx_strike.evaluation.lookahead import Lookahead, decision_budget_note
 
@@ -29,8 +29,7 @@ from mjx_strike.evaluation.lookahead import Lookahead, decision_budget_note
 def scripted_lowlevel_policy(obs) -> int:
     """The strike whose direction is closest to the straight line from the target to the goal."""
     vector = np.asarray(obs["vector"] if isinstance(obs, dict) else obs, float)
-    heading = math.atan2(vector[4] - vector[1], vector[3] - vector[0])
-    return int(round(heading / (2 * math.pi / NUM_ACTIONS))) % NUM_ACTIONS
+    return nearest_action(math.atan2(vector[4] - vector[1], vector[3] - vector[0]))
 
 
 class QPolicy:
