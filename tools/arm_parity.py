@@ -28,7 +28,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from mjx_strike.core.strike import nearest_action  # noqa: E402
+from mjx_strike.core.strike import NUM_ACTIONS, nearest_action  # noqa: E402
 from mjx_strike.envs.mujoco_twin import MujocoStrikeEnv  # noqa: E402
 from mjx_strike.evaluation import metrics  # noqa: E402
 from mjx_strike.evaluation.scene_sets import make_scenes  # noqa: E402
@@ -50,7 +50,7 @@ def parity_cases(seed: int, count: int) -> list[tuple[Scene, int]]:
             float(rng.uniform(-0.12, 0.12)),
             float(rng.uniform(-np.pi, np.pi)),
         )
-        cases.append((Scene(f"parity{index}", size, pose, (0.0, 0.0, 0.0), ()), int(rng.integers(16))))
+        cases.append((Scene(f"parity{index}", size, pose, (0.0, 0.0, 0.0), ()), int(rng.integers(NUM_ACTIONS))))
     return cases
 
 
@@ -72,15 +72,16 @@ def strike_at_obstacle(twin: MujocoStrikeEnv, slot: int = 0) -> int:
 
 def compare(twin: MujocoStrikeEnv, action: int, impl: str) -> dict | None:
     """Strike ``action`` from the twin's present state, in MJX on the twin's model and then in
-    the twin (which it leaves struck): the objects' start and final poses (x, y, yaw) in both;
-    None where the twin would not execute the strike."""
+    the twin (which it leaves struck): the target's start pose, the objects' final poses
+    (x, y, yaw) in both and how far the twin moved each obstacle; None where the twin would not
+    execute the strike."""
     motion = twin.plan_motion(action)
     if motion.status != "executed":
         return None
     controls = jnp.asarray(twin.servo_controls(motion), jnp.float32)
     model = mjx.put_model(twin.model, impl=impl)
     data = mjx.put_data(twin.model, twin.data, impl=impl)
-    start_target, start_obstacles = twin.object_poses()
+    start_target, _ = twin.object_poses()
     started = time.perf_counter()
     final = _replay(model, data, jnp.asarray(twin.arm_actuator_ids), controls)
     mjx_target, mjx_obstacles = twin.object_poses(np.asarray(final.qpos, float))
@@ -90,8 +91,8 @@ def compare(twin: MujocoStrikeEnv, action: int, impl: str) -> dict | None:
         "start": start_target,
         "twin": outcome.target_pose,
         "mjx": mjx_target,
-        "start_obstacles": start_obstacles,
         "twin_obstacles": outcome.obstacle_poses,
+        "obstacles_moved": outcome.obstacle_displacement,
         "mjx_obstacles": mjx_obstacles,
         "seconds": elapsed,
     }
@@ -155,7 +156,7 @@ def main(argv=None) -> int:
             obstacle_gaps.append(obstacle)
             push_twin = np.linalg.norm(result["twin"][:2] - result["start"][:2])
             push_mjx = np.linalg.norm(result["mjx"][:2] - result["start"][:2])
-            moved = np.linalg.norm(result["twin_obstacles"][:, :2] - result["start_obstacles"][:, :2], axis=1).sum()
+            moved = result["obstacles_moved"].sum()
             print(f"{name:<8} | {action:>6} | {1e3 * position:7.3f} | {yaw:11.3f} | {1e3 * push_twin:12.1f} | "
                   f"{1e3 * push_mjx:11.1f} | {1e3 * obstacle:15.3f} | {1e3 * moved:25.1f} | {result['seconds']:.0f}",
                   flush=True)
