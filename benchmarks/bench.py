@@ -1,12 +1,14 @@
 """Throughput of the push-by-strike environment against raw batched ``mjx.step``, for each MJX
 implementation.
 
-For each implementation, task and batch size: compile time of a jitted rollout, strikes/s and
+For each implementation, case and batch size: compile time of a jitted rollout, strikes/s and
 physics steps/s of a random policy through ``mjx_strike.envs.rollout``, and raw ``mjx.step``
 steps/s of the same models and batch in the same run (driving the same strike motion, and with
-everything at rest), with the ratios. The implementations run one after the other in one process
-on one device. Prints a table (with Warp's speed-up over JAX where both ran) and writes the
-results, the command, the device and the package versions to --out.
+everything at rest), with the ratios. The cases: the low-level task, the global task without and
+with its height map, and both tasks with the whole arm striking (``EnvConfig(robot="arm")``)
+instead of the tip. The implementations run one after the other in one process on one device.
+Prints a table (with Warp's speed-up over JAX where both ran) and writes the results, the command,
+the device and the package versions to --out.
 
     python benchmarks/bench.py --impl jax warp --num-envs 2048 8192 32768 --out bench.json
 """
@@ -21,21 +23,15 @@ import sys
 import time
 
 import jax
-import jax.numpy as jnp
 
 from mjx_strike import EnvConfig, StrikeEnv, random_policy, rollout
-from mjx_strike.core import kinematics
-from mjx_strike.core import strike as strike_lib
-from mjx_strike.core.poses import free_joint_qpos, planar_poses
-from mjx_strike.envs.mujoco_twin import ARM_SOLVER_ITERATIONS
 from mjx_strike.envs.wrappers import vmap_with_axes
 from mjx_strike.files import atomic_path, check_writable
-from mjx_strike.sim import model as model_lib
-from mjx_strike.sim.mjx_backend import IMPLS, check_impl, data_batch_axes, mjx, quiet_line_search
+from mjx_strike.sim.mjx_backend import IMPLS, check_impl, data_batch_axes, mjx
 
 jax.config.update("jax_default_matmul_precision", "highest")
 
-CASES = ("lowlevel", "global-nomap", "global", "arm")
+CASES = ("lowlevel", "global-nomap", "global", "arm-lowlevel", "arm-global")
 PACKAGES = ("jax", "jaxlib", "mujoco", "mujoco-mjx", "warp-lang", "numpy")
 EXIT_USAGE = 2
 
@@ -50,8 +46,9 @@ def time_call(fn, *args, repeats=3):
 
 
 def bench_one(impl, case, num_envs, strikes):
-    task = "lowlevel" if case == "lowlevel" else "global"
-    env = StrikeEnv(EnvConfig(task=task, render_heightmap=case == "global", impl=impl))
+    robot = "arm" if case.startswith("arm-") else "tip"
+    task = case.removeprefix("arm-").removesuffix("-nomap")
+    env = StrikeEnv(EnvConfig(task=task, render_heightmap=case == "global", impl=impl, robot=robot))
     policy = random_policy(env.num_actions)
     keys = jax.random.split(jax.random.PRNGKey(0), num_envs)
     state = jax.jit(env.reset)(keys)
@@ -106,6 +103,7 @@ def bench_one(impl, case, num_envs, strikes):
         "impl": impl,
         "case": case,
         "task": task,
+        "robot": robot,
         "heightmap": case == "global",
         "num_envs": num_envs,
         "strikes": strikes,
@@ -120,105 +118,6 @@ def bench_one(impl, case, num_envs, strikes):
         "raw_at_rest_physics_steps_per_s": rest_per_s,
         "ratio_to_raw_at_rest": physics_per_s / rest_per_s,
         "ms_per_batched_physics_step": 1e3 * seconds / (strikes * env.substeps_per_strike),
-    }
-
-
-def bench_arm(impl, num_envs):
-    """Raw batched ``mjx.step`` of the whole arm (the plain-MuJoCo twin's model and solver
-    settings) executing one of the global task's strikes in every environment: the arm placed at
-    the strike's first joint set point, then stroke and settle on its servos; the moves between
-    strokes are skipped, as in the tip model. Object sizes are the model file's (not randomised);
-    poses come from the environment's resets."""
-    tip_env = StrikeEnv(EnvConfig(task="global", render_heightmap=False, impl=impl))
-    state = jax.jit(tip_env.reset)(jax.random.split(jax.random.PRNGKey(0), num_envs))
-    arm = model_lib.full_model(with_obstacles=True)
-    arm.opt.iterations = max(arm.opt.iterations, ARM_SOLVER_ITERATIONS)
-    arm.opt.ls_iterations = max(arm.opt.ls_iterations, ARM_SOLVER_ITERATIONS)
-    index = model_lib.ModelIndex.of(arm)
-    actuators = jnp.asarray([arm.actuator(name.removesuffix("_joint")).id for name in model_lib.ARM_JOINTS])
-    target_size = jnp.asarray(2 * arm.geom_size[index.target_geom], jnp.float32)
-    obstacle_heights = [
-        2 * float(arm.geom_size[box][2]) for box in index.obstacle_box_geoms
-    ]  # boxes and prisms of the file share their height
-    arm_mx = mjx.put_model(arm, impl=impl)
-    if impl == "warp":
-        arm_mx = quiet_line_search(arm_mx)
-        sizes = mjx.make_data(arm)
-        data = mjx.make_data(
-            arm,
-            impl="warp",
-            naconmax=num_envs * 2 * int(sizes._impl.contact.dist.shape[0]),
-            njmax=2 * int(sizes._impl.efc_J.shape[0]),
-        )
-    else:
-        data = mjx.make_data(arm)
-    stroke = tip_env.stroke_substeps
-    settle = tip_env.settle_substeps
-    home_q = kinematics.tip_inverse_kinematics(jnp.asarray(model_lib.TIP_HOME))[0]
-
-    def start(tip_qpos, action):
-        target = planar_poses(tip_qpos[tip_env.index.target_qpos : tip_env.index.target_qpos + 7])
-        plan = strike_lib.strike_plan(target, target_size, action, tip_env.config.strike, tip_env.timestep)
-        qpos = jnp.asarray(arm.qpos0, jnp.float32)
-        qpos = qpos.at[index.target_qpos : index.target_qpos + 7].set(free_joint_qpos(target, target_size[2]))
-        for slot, (tip_adr, arm_adr) in enumerate(zip(tip_env.index.obstacle_qpos, index.obstacle_qpos)):
-            free = tip_qpos[tip_adr : tip_adr + 7]
-            placed = free_joint_qpos(planar_poses(free), obstacle_heights[slot])
-            # A parked obstacle stays where the environment parked it.
-            qpos = qpos.at[arm_adr : arm_adr + 7].set(jnp.where(free[2] > 1.0, free, placed))
-        # A strike out of the arm's reach is not executed: the arm holds still at home.
-        path = jnp.where(plan.reachable, plan.joint_path, home_q)
-        qpos = qpos.at[jnp.asarray(index.drive_qpos)].set(path[0])
-        ctrls = jnp.concatenate([path, jnp.broadcast_to(path[-1], (settle, 6))])
-        ctrl = jnp.zeros(arm.nu, jnp.float32).at[actuators].set(path[0])
-        return qpos, ctrl, ctrls, plan.reachable
-
-    actions = jax.random.randint(jax.random.PRNGKey(3), (num_envs,), 0, tip_env.num_actions)
-    qpos, ctrl, ctrls, reachable = jax.jit(jax.vmap(start))(state.data.qpos, actions)
-    batch_axes = data_batch_axes(data)
-    batched = jax.tree.map(
-        lambda leaf, axis: leaf if axis is None else jnp.broadcast_to(leaf, (num_envs,) + leaf.shape), data, batch_axes
-    )
-    batched = batched.replace(qpos=qpos, ctrl=ctrl)
-
-    def strike(data, ctrls):
-        def substep(d, c):
-            return mjx.step(arm_mx, d.replace(ctrl=d.ctrl.at[actuators].set(c))), None
-
-        return jax.lax.scan(substep, data, ctrls)[0].qpos
-
-    run = jax.jit(vmap_with_axes(strike, (batch_axes, 0), 0))
-    target_xy = slice(index.target_qpos, index.target_qpos + 2)
-    begin = time.perf_counter()
-    run = run.lower(batched, ctrls).compile()
-    compile_s = time.perf_counter() - begin
-    seconds = time_call(run, batched, ctrls)
-    # That the strikes push: how far the targets travelled (a strike's push is 5 cm).
-    travel = jnp.linalg.norm(run(batched, ctrls)[:, target_xy] - qpos[:, target_xy], axis=-1)[reachable]
-    substeps = stroke + settle
-    strikes_per_s = num_envs / seconds
-    return {
-        "impl": impl,
-        "case": "arm",
-        "task": "global",
-        "heightmap": False,
-        "num_envs": num_envs,
-        "strikes": 1,
-        "substeps_per_strike": substeps,
-        "solver_iterations": int(arm.opt.iterations),
-        # Raw stepping is all this case times: it has no environment to compare with its raw step.
-        "compile_s": compile_s,
-        "raw_compile_s": None,
-        "rollout_s": seconds,
-        "strikes_per_s": strikes_per_s,
-        "physics_steps_per_s": strikes_per_s * substeps,
-        "raw_physics_steps_per_s": None,
-        "ratio_to_raw": None,
-        "raw_at_rest_physics_steps_per_s": None,
-        "ratio_to_raw_at_rest": None,
-        "ms_per_batched_physics_step": 1e3 * seconds / substeps,
-        "executed_strikes": int(jnp.sum(reachable)),
-        "median_target_travel_m": float(jnp.median(travel)),
     }
 
 
@@ -286,7 +185,7 @@ def main(argv=None):
     for impl in args.impl:
         for case in args.cases:
             for n in args.num_envs:
-                row = bench_arm(impl, n) if case == "arm" else bench_one(impl, case, n, args.strikes)
+                row = bench_one(impl, case, n, args.strikes)
                 row["device"] = device.device_kind
                 results.append(row)
                 print(json.dumps(row), flush=True)

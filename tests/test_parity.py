@@ -16,17 +16,15 @@ worst: the median within 10 mm (a quarter of the push) and 0.15 rad, three cases
 import sys
 from pathlib import Path
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_strike.envs.mujoco_twin import MujocoStrikeEnv, scene_to_params
+from mjx_strike.envs.mujoco_twin import MujocoStrikeEnv
 from mjx_strike.envs.strike_env import EnvConfig, StrikeEnv
 from mjx_strike.evaluation import metrics
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
-from arm_parity import parity_cases  # noqa: E402
+from arm_parity import environment_strikes, parity_cases  # noqa: E402
 
 NUM_CASES = 8
 
@@ -34,18 +32,7 @@ NUM_CASES = 8
 @pytest.fixture(scope="module")
 def outcomes():
     cases = parity_cases(seed=5, count=NUM_CASES)
-    env = StrikeEnv(EnvConfig(task="lowlevel"))
-
-    def one_strike(params, target_pose, action):
-        data = env.place(params, target_pose, jnp.zeros((0, 3)))
-        data, _, _ = env.run_strike(params, data, action)
-        return env.object_poses(data)[0]
-
-    converted = [scene_to_params(scene) for scene, _ in cases]
-    params = jax.tree.map(lambda *leaves: jnp.asarray(np.stack(leaves)), *[c[0] for c in converted])
-    targets = jnp.asarray(np.stack([c[1] for c in converted]), jnp.float32)
-    actions = jnp.asarray([action for _, action in cases])
-    mjx_final = np.asarray(jax.jit(jax.vmap(one_strike))(params, targets, actions))
+    mjx_final = environment_strikes(StrikeEnv(EnvConfig(task="lowlevel")), cases)
     twin_final = np.array([MujocoStrikeEnv(scene).step(action).target_pose for scene, action in cases])
     starts = np.array([scene.target_pose for scene, _ in cases])
     return starts, mjx_final, twin_final

@@ -10,9 +10,15 @@ MJX would leave. With ``--random N`` the cases are N of the evaluation's generat
 obstacles each), struck ``--strikes`` times in a row straight at their first obstacle, each strike
 compared from the twin's state: the obstacles' final positions are compared too.
 
+With ``--robot tip`` or ``--robot arm`` it measures what training sees instead: the MJX
+environment (``EnvConfig(robot=...)``) placed fresh at each parity case and struck once, its moves
+before the stroke skipped, against the twin's strike from its reset. ``--dwell-time`` sets how long
+the twin's arm holds still at the pre-strike point (the twin's default leaves it moving).
+
     python tools/arm_parity.py                    # the parity test's 8 cases, MJX-JAX
     python tools/arm_parity.py --impl jax warp    # and MuJoCo Warp (on the GPU, or Warp's CPU backend)
     python tools/arm_parity.py --random 4 --strikes 4 --impl jax warp
+    python tools/arm_parity.py --robot arm --impl warp --dwell-time 0.5
 """
 
 from __future__ import annotations
@@ -29,11 +35,14 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from mjx_strike.core.strike import NUM_ACTIONS, nearest_action  # noqa: E402
-from mjx_strike.envs.mujoco_twin import MujocoStrikeEnv  # noqa: E402
+from mjx_strike.envs.drives import ROBOTS  # noqa: E402
+from mjx_strike.envs.mujoco_twin import DWELL_TIME, MujocoStrikeEnv, scene_to_params  # noqa: E402
+from mjx_strike.envs.strike_env import EnvConfig, StrikeEnv  # noqa: E402
+from mjx_strike.envs.wrappers import vmap_with_axes  # noqa: E402
 from mjx_strike.evaluation import metrics  # noqa: E402
 from mjx_strike.evaluation.scene_sets import make_scenes  # noqa: E402
 from mjx_strike.scene.schema import TARGET_SIZE_RANGES, Scene  # noqa: E402
-from mjx_strike.sim.mjx_backend import IMPLS, check_impl, mjx  # noqa: E402
+from mjx_strike.sim.mjx_backend import IMPLS, check_impl, data_batch_axes, mjx  # noqa: E402
 
 EXIT_USAGE = 2
 
@@ -98,6 +107,52 @@ def compare(twin: MujocoStrikeEnv, action: int, impl: str) -> dict | None:
     }
 
 
+def environment_strikes(env: StrikeEnv, cases: list[tuple[Scene, int]]) -> np.ndarray:
+    """The target's final pose [len(cases), 3] after each case's strike in the low-level MJX
+    environment ``env``, every case placed fresh (as a reset places it) in one batch."""
+    converted = [scene_to_params(scene) for scene, _ in cases]
+    params = jax.tree.map(lambda *leaves: jnp.asarray(np.stack(leaves)), *[c[0] for c in converted])
+    targets = jnp.asarray(np.stack([c[1] for c in converted]), jnp.float32)
+    actions = jnp.asarray([action for _, action in cases])
+    count = len(cases)
+
+    def place(params, target):
+        return env.place(params, target, jnp.zeros((0, 3)), num_worlds=count)
+
+    # Warp's buffers shared by the batch take no batch axis.
+    one = jax.tree.map(lambda leaf: leaf[0], (params, targets))
+    axes = data_batch_axes(jax.eval_shape(place, *one))
+
+    def strike(params, data, action):
+        return env.object_poses(env.run_strike(params, data, action)[0])[0]
+
+    data = jax.jit(vmap_with_axes(place, (0, 0), axes))(params, targets)
+    return np.asarray(jax.jit(vmap_with_axes(strike, (0, axes, 0), 0))(params, data, actions), float)
+
+
+def compare_environment(cases, impl: str, robot: str, dwell_time: float):
+    """(case name, action, result) of every parity case, struck in the MJX environment with
+    ``robot`` and in a twin fresh from its reset (``None`` where the twin would not execute it)."""
+    env = StrikeEnv(EnvConfig(task="lowlevel", impl=impl, robot=robot))
+    started = time.perf_counter()
+    finals = environment_strikes(env, cases)
+    seconds = (time.perf_counter() - started) / len(cases)
+    for (scene, action), final in zip(cases, finals):
+        outcome = MujocoStrikeEnv(scene, dwell_time=dwell_time).step(action)
+        if outcome.status != "executed":
+            continue
+        result = {
+            "start": np.asarray(scene.target_pose, float),
+            "twin": outcome.target_pose,
+            "mjx": final,
+            "twin_obstacles": outcome.obstacle_poses,
+            "obstacles_moved": outcome.obstacle_displacement,
+            "mjx_obstacles": outcome.obstacle_poses,
+            "seconds": seconds,
+        }
+        yield scene.name, action, result
+
+
 def gaps(result: dict) -> tuple[float, float, float]:
     """Between the twin's and MJX's final poses: the target's position gap (m) and yaw gap (rad),
     and the largest obstacle position gap (m; 0 without obstacles)."""
@@ -109,14 +164,17 @@ def gaps(result: dict) -> tuple[float, float, float]:
 
 def compared_strikes(args, impl: str):
     """(case name, action, result) of every strike that the chosen cases execute."""
+    if args.robot is not None:
+        yield from compare_environment(parity_cases(args.seed, args.cases), impl, args.robot, args.dwell_time)
+        return
     if args.random is None:
         for scene, action in parity_cases(args.seed, args.cases):
-            result = compare(MujocoStrikeEnv(scene), action, impl)
+            result = compare(MujocoStrikeEnv(scene, dwell_time=args.dwell_time), action, impl)
             if result is not None:
                 yield scene.name, action, result
         return
     for scene in make_scenes(args.random, args.seed):
-        twin = MujocoStrikeEnv(scene)
+        twin = MujocoStrikeEnv(scene, dwell_time=args.dwell_time)
         for strike in range(args.strikes):
             action = strike_at_obstacle(twin)
             result = compare(twin, action, impl)
@@ -133,8 +191,16 @@ def main(argv=None) -> int:
                         help="instead, N generated scenes with obstacles, struck at their first obstacle")
     parser.add_argument("--strikes", type=int, default=4, help="strikes in a row on each --random scene (default 4)")
     parser.add_argument("--seed", type=int, default=5, help="seed of the cases or scenes (default 5)")
+    parser.add_argument("--robot", default=None, choices=ROBOTS,
+                        help="instead, strike the parity cases in the MJX environment with this robot")
+    parser.add_argument("--dwell-time", type=float, default=DWELL_TIME,
+                        help=f"seconds the twin's arm holds still before the stroke (default {DWELL_TIME})")
     args = parser.parse_args(argv)
     try:
+        if args.robot is not None and args.random is not None:
+            raise ValueError("--robot strikes the parity cases from a fresh placement; it does not take --random")
+        if args.dwell_time < 0:
+            raise ValueError(f"--dwell-time must be >= 0, got {args.dwell_time}")
         for name in ("cases", "strikes", "random"):
             value = getattr(args, name)
             if value is not None and value < 1:
@@ -145,7 +211,8 @@ def main(argv=None) -> int:
         print(f"arm_parity.py: error: {error}", file=sys.stderr)
         return EXIT_USAGE
     for impl in args.impl:
-        print(f"\nMJX {impl} on the twin's arm model ({jax.devices()[0].device_kind})")
+        what = f"the environment with robot={args.robot!r}" if args.robot else "the twin's arm model"
+        print(f"\nMJX {impl} on {what}, twin dwell {args.dwell_time} s ({jax.devices()[0].device_kind})")
         print("case     | strike |  gap mm | yaw gap rad | push twin mm | push MJX mm | obstacle gap mm | "
               "obstacles moved (twin) mm | s")
         target_gaps, yaw_gaps, obstacle_gaps = [], [], []

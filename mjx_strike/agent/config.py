@@ -56,6 +56,8 @@ class TrainConfig:
     devices: int = 1
     # MJX's physics implementation (EnvConfig.impl).
     impl: str = EnvConfig.impl
+    # What strikes in the training environments (EnvConfig.robot).
+    robot: str = EnvConfig.robot
     dqn: dqn.DQNConfig = dqn.DQNConfig()
 
     @property
@@ -77,6 +79,7 @@ class TrainConfig:
             blocked_fraction=self.blocked_fraction,
             render_heightmap=False,
             impl=self.impl,
+            robot=self.robot,
         )
 
     def validate(self) -> None:
@@ -239,6 +242,13 @@ SETTINGS = (
     ("--epsilon-end", "dqn.epsilon_end", float, "exploration rate after the decay"),
     ("--epsilon-decay-strikes", "dqn.epsilon_decay_steps", int, "training strikes of the linear epsilon decay"),
     ("--impl", "impl", str, "MJX physics implementation: 'jax' (any device) or 'warp' (MuJoCo Warp, optional)"),
+    (
+        "--robot",
+        "robot",
+        str,
+        "what strikes in training: 'tip' (a light sphere on slide servos) or 'arm' (the whole UR5, "
+        "as evaluation simulates it)",
+    ),
     (
         "--network-matmul-precision",
         "network_matmul_precision",

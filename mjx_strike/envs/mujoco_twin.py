@@ -144,9 +144,11 @@ _tip_start_blocked_jit = jax.jit(strike_lib.tip_start_blocked, static_argnums=(5
 
 
 IK_CHUNK = 256
-# The model file's 4 solver iterations suit MJX's light tip; against the arm's stiff servos they
-# leave contacts unconverged and can launch a struck box off the table.
-ARM_SOLVER_ITERATIONS = 50
+# Seconds the arm holds at the pre-strike point, the smoothing's settling of the set point
+# included. Too short for the arm to stop: at the stroke's start it still turns at up to
+# 0.14 rad/s (the parity cases), which moves the target by millimetres against an arm at rest
+# (0.3 s leaves micrometres on most cases); every evaluation figure so far was measured with it.
+DWELL_TIME = 0.15
 
 
 def _hold(path, count):
@@ -193,9 +195,9 @@ class MujocoStrikeEnv:
         config: EnvConfig = EnvConfig(),
         defaults: ObjectDefaults = ObjectDefaults(),
         transfer_speed: float = 1.0,
-        dwell_time: float = 0.15,
+        dwell_time: float = DWELL_TIME,
         smoothing_time: float = 0.04,
-        solver_iterations: int = ARM_SOLVER_ITERATIONS,
+        solver_iterations: int = model_lib.ARM_SOLVER_ITERATIONS,
         frame_hook: Callable[[mujoco.MjModel, mujoco.MjData], None] | None = None,
         frame_every: int = 4,
     ):
@@ -207,9 +209,9 @@ class MujocoStrikeEnv:
         self.scene = scene
         self.config = config
         self.params, self._start_target, self._start_obstacles = scene_to_params(scene, defaults)
-        self.model = model_lib.full_model(with_obstacles=bool(scene.obstacles), params=self.params)
-        self.model.opt.iterations = max(self.model.opt.iterations, solver_iterations)
-        self.model.opt.ls_iterations = max(self.model.opt.ls_iterations, solver_iterations)
+        self.model = model_lib.full_model(
+            with_obstacles=bool(scene.obstacles), params=self.params, solver_iterations=solver_iterations
+        )
         self.index = model_lib.ModelIndex.of(self.model)
         self._switch_off_parked_geoms()
         self.data = mujoco.MjData(self.model)
@@ -221,17 +223,10 @@ class MujocoStrikeEnv:
         self.settle_substeps = config.strike.settle_substeps(self.timestep)
         self.frame_hook, self.frame_every = frame_hook, frame_every
         self._drive_qpos = np.asarray(self.index.drive_qpos)
-        joint_ids = [self.model.joint(name).id for name in model_lib.ARM_JOINTS]
+        servos = model_lib.ArmServos.of(self.model)
         # The actuators of the six arm joints, in model_lib.ARM_JOINTS order.
-        self.arm_actuator_ids = np.array(
-            [int(np.flatnonzero(self.model.actuator_trnid[:, 0] == j)[0]) for j in joint_ids]
-        )
-        kp = self.model.actuator_gainprm[self.arm_actuator_ids, 0]
-        kv = -self.model.actuator_biasprm[self.arm_actuator_ids, 2]
-        damping = self.model.dof_damping[np.asarray(self.index.drive_qvel)]
-        # A position servo lags a moving set point by (kv + damping) / kp times its velocity;
-        # leading the set point by as much makes the servo a PD tracker of the joint path.
-        self._velocity_lead = (kv + damping) / kp
+        self.arm_actuator_ids = servos.actuator_ids
+        self._velocity_lead = servos.velocity_lead
         present = np.asarray(self.params.obstacle_present)
         self._object_qpos = [self.index.target_qpos] + [
             adr for adr, p in zip(self.index.obstacle_qpos, present) if p

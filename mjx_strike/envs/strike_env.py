@@ -7,7 +7,8 @@ Batching and the reset of finished environments are wrappers (``envs.wrappers``)
 ``rollout`` use. One strike is one step; its physics substeps (stroke, then settle) run in a
 ``lax.scan`` of fixed length, so a batch stays in lock-step.
 
-The tip is placed at the pre-strike point before the stroke and lifted home after it without
+What strikes is ``EnvConfig.robot`` (``envs.drives``): the reduced model's tip or the whole arm.
+Either is placed at the pre-strike point before the stroke and back home after it without
 simulating those moves: in the arm they pass above every object (see ``strike.transfer_path``).
 """
 
@@ -27,6 +28,7 @@ from mjx_strike.core.rules import strike_outcome
 from mjx_strike.core.shapes import SHAPE_NAMES, TABLE_HALF_EXTENT, ShapeKind, bounding_radius
 from mjx_strike.core.tasks import GLOBAL, LOWLEVEL, TASKS
 from mjx_strike.envs import observation
+from mjx_strike.envs.drives import ROBOTS, make_drive
 from mjx_strike.envs.wrappers import AutoReset, Batched
 from mjx_strike.scene.schema import OBSTACLE_SIZE_RANGES, TARGET_SIZE_RANGES
 from mjx_strike.sim import model as model_lib
@@ -75,6 +77,9 @@ class EnvConfig:
     # MJX's physics implementation: "jax" runs on every JAX device; "warp" (MuJoCo Warp, an
     # optional install) is faster on NVIDIA GPUs and simulates cylinders as true cylinders.
     impl: str = "jax"
+    # What strikes (envs.drives): "tip", the light sphere on slide servos; "arm", the whole UR5 on
+    # its joint servos, as the plain-MuJoCo twin simulates it.
+    robot: str = "tip"
     strike: strike_lib.StrikeConfig = strike_lib.StrikeConfig()
 
     def validate(self) -> None:
@@ -82,6 +87,8 @@ class EnvConfig:
             raise ValueError(f"EnvConfig.task must be one of {TASKS}, got {self.task!r}")
         if self.impl not in IMPLS:
             raise ValueError(f"EnvConfig.impl must be one of {IMPLS}, got {self.impl!r}")
+        if self.robot not in ROBOTS:
+            raise ValueError(f"EnvConfig.robot must be one of {ROBOTS}, got {self.robot!r}")
         if self.max_strikes < 1:
             raise ValueError(f"EnvConfig.max_strikes must be >= 1, got {self.max_strikes}")
         if not self.goal_threshold > 0:
@@ -132,7 +139,8 @@ class StrikeTask:
         self.config = config
         self.with_obstacles = config.task == GLOBAL
         warp = config.impl == "warp"
-        self.mj_model = model_lib.tip_model(with_obstacles=self.with_obstacles, primitive_cylinders=warp)
+        self.drive = make_drive(config.robot, self.with_obstacles, primitive_cylinders=warp)
+        self.mj_model = self.drive.mj_model
         self.index = model_lib.ModelIndex.of(self.mj_model)
         self.mjx_model = mjx.put_model(self.mj_model, impl=config.impl)
         self.nominal_meshes = None if warp else model_lib.nominal_cylinder_meshes(self.mjx_model, self.index)
@@ -141,7 +149,7 @@ class StrikeTask:
             # MJX-Warp allocates contacts and constraint rows up front: twice what MJX-JAX's static
             # collision pairs can produce at most (a true cylinder may touch a box at more points
             # than the prism does).
-            jax_data = mjx.make_data(model_lib.tip_model(with_obstacles=self.with_obstacles))
+            jax_data = mjx.make_data(self.drive.build(primitive_cylinders=False))
             self.contacts_per_env = 2 * int(jax_data._impl.contact.dist.shape[0])
             self.constraints_per_env = 2 * int(jax_data._impl.efc_J.shape[0])
         self.timestep = float(self.mj_model.opt.timestep)
@@ -150,7 +158,6 @@ class StrikeTask:
         self.substeps_per_strike = self.stroke_substeps + self.settle_substeps
         self.num_obstacles = self.index.num_obstacles
         self.num_actions = strike_lib.NUM_ACTIONS
-        self._velocity_lead = model_lib.TIP_KV / model_lib.TIP_KP
 
     # ------------------------------------------------------------------------------ sampling
     def sample_params(self, key) -> model_lib.ObjectParams:
@@ -290,7 +297,8 @@ class StrikeTask:
         return model_lib.apply_params_mjx(self.mjx_model, self.index, params, self.nominal_meshes)
 
     def place(self, params, target_pose, obstacle_poses, num_worlds: int = 1) -> mjx.Data:
-        """Fresh physics data with the objects resting at the given poses and the tip at home.
+        """Fresh physics data with the objects resting at the given poses and the drive at rest
+        with the tip at ``model.TIP_HOME``.
 
         ``num_worlds`` is the size of the batch this environment will be stepped in: MJX-Warp's
         contact buffers are shared by the batch (see :meth:`batch_axes`).
@@ -304,7 +312,7 @@ class StrikeTask:
             qpos = qpos.at[adr : adr + 7].set(
                 free_joint_qpos(obstacle_poses[i], params.obstacle_size[i, 2])
             )
-        home = jnp.asarray(model_lib.TIP_HOME) - jnp.asarray(self.mj_model.body("tip_body").pos)
+        home, home_ctrl = self.drive.home()
         qpos = qpos.at[jnp.asarray(idx.drive_qpos)].set(home)
         # No forward pass needed: observations read qpos, and mjx.step starts with one.
         if self.config.impl == "warp":
@@ -316,10 +324,17 @@ class StrikeTask:
             )
         else:
             data = mjx.make_data(self.mj_model)
-        return data.replace(qpos=qpos, ctrl=home)
+        data = data.replace(qpos=qpos, ctrl=home_ctrl)
+        if self.config.robot == "arm":
+            data = self._settle(params, data)
+        return data
 
-    def _tip_offset(self):
-        return jnp.asarray(self.mj_model.body("tip_body").pos, jnp.float32)
+    def _settle(self, params, data):
+        """``data`` after the objects rested on the table for ``settle_substeps``, the drive
+        still: in the twin they rest while the arm approaches, and on a fresh contact's first
+        substeps MJX and plain MuJoCo part by millimetres (with the arm's solver; not so after)."""
+        model = self.model_for(params)
+        return jax.lax.scan(lambda d, _: (mjx.step(model, d), None), data, None, length=self.settle_substeps)[0]
 
     def object_poses(self, data):
         """Target pose [3] and obstacle poses [M, 3] (x, y, yaw) from physics data."""
@@ -333,16 +348,14 @@ class StrikeTask:
         return target, obstacles
 
     def strike_commands(self, params, data, action):
-        """Decode one strike into physics inputs: ``(data, ctrls [substeps, 3], plan, blocked)``.
+        """Decode one strike into physics inputs: ``(data, ctrls [substeps, nu], plan, blocked)``.
 
-        ``data`` has the tip placed at the pre-strike point; ``ctrls`` are the tip servo commands
-        of every substep (stroke, then hold while the objects settle). A strike the arm cannot
-        reach, or whose start lies on an obstacle, is not executed: the tip stays home.
+        ``data`` has the drive at rest with the tip at the pre-strike point; ``ctrls`` are the
+        servo commands of every substep (stroke, then hold while the objects settle). A strike the
+        arm cannot reach, or whose start lies on an obstacle, is not executed: the drive stays home.
         """
         target, obstacles = self.object_poses(data)
         plan = strike_lib.strike_plan(target, params.target_size, action, self.config.strike, self.timestep)
-        offset = self._tip_offset()
-        home = jnp.asarray(model_lib.TIP_HOME) - offset
         pre_strike = strike_lib.pre_strike_position(plan, self.config.strike, self.timestep)
         blocked = jnp.any(
             strike_lib.tip_start_blocked(
@@ -354,23 +367,22 @@ class StrikeTask:
                 self.config.strike,
             )
         )
+        start, ctrls, start_reachable = self.drive.strike(plan, pre_strike, self.settle_substeps)
+        plan = plan.replace(reachable=plan.reachable & start_reachable)
         executed = plan.reachable & ~blocked
-        data = self._set_tip(data, jnp.where(executed, pre_strike - offset, home))
-        # Position servo plus a velocity lead: ctrl = p + (kv / kp) v tracks a ramp without lag.
-        stroke = plan.tip_path - offset + self._velocity_lead * plan.tip_velocity
-        # The tip holds still at the end of its stroke while the objects settle (the target slides
-        # away from it); it withdraws afterwards, above everything, outside the physics.
-        hold = jnp.broadcast_to(plan.tip_path[-1] - offset, (self.settle_substeps, 3))
-        ctrls = jnp.where(executed, jnp.concatenate([stroke, hold]), home)
+        home, home_ctrl = self.drive.home()
+        data = self._rest_drive(data, jnp.where(executed, start, home), jnp.where(executed, ctrls[0], home_ctrl))
+        ctrls = jnp.where(executed, ctrls, home_ctrl)
         return data, ctrls, plan, blocked
 
-    def _set_tip(self, data, position):
+    def _rest_drive(self, data, position, ctrl):
+        """``data`` with the drive at rest at ``position`` and servo command ``ctrl``."""
         drive_qpos = jnp.asarray(self.index.drive_qpos)
         drive_qvel = jnp.asarray(self.index.drive_qvel)
         return data.replace(
             qpos=data.qpos.at[drive_qpos].set(position),
             qvel=data.qvel.at[drive_qvel].set(0.0),
-            ctrl=position,
+            ctrl=ctrl,
         )
 
     def run_strike(self, params, data, action):
@@ -382,7 +394,7 @@ class StrikeTask:
             return mjx.step(model, data.replace(ctrl=ctrl)), None
 
         data, _ = jax.lax.scan(substep, data, ctrls)
-        data = self._set_tip(data, jnp.asarray(model_lib.TIP_HOME) - self._tip_offset())
+        data = self._rest_drive(data, *self.drive.home())
         return data, plan, blocked
 
     # ------------------------------------------------------------------------ observations

@@ -1,11 +1,11 @@
 """The two MuJoCo models built from ``models/ur5_table.xml``, and per-environment object parameters.
 
 * :func:`full_model` is the file as written: the UR5 arm on position servos, simulated in plain
-  MuJoCo for evaluation.
-* :func:`tip_model` is the reduced model the MJX environment simulates: the arm is removed and the
-  striking sphere rides on three slide joints with stiff position servos. The arm's links never
-  collide, so for the objects the two models differ only in how well the tip follows its path;
-  compiling a six-hinge arm in MJX costs minutes on a CPU (see the parity test).
+  MuJoCo for evaluation, and by the MJX environment with ``EnvConfig(robot="arm")``.
+* :func:`tip_model` is the reduced model the MJX environment simulates by default: the arm is
+  removed and the striking sphere rides on three slide joints with stiff position servos. The
+  arm's links never collide, so for the objects the two models differ only in how well the tip
+  follows its path; a six-hinge arm compiles for a minute in MJX-JAX on a CPU.
 
 Both models can drop the obstacles (the low-level task has none). Object sizes, masses and friction
 are not fixed in the file: :class:`ObjectParams` carries them per environment, and
@@ -59,6 +59,9 @@ TIP_KP = 5000.0
 TIP_KV = 2.0 * np.sqrt(TIP_KP * TIP_MASS)  # critically damped
 # Where the tip waits between strikes in the reduced model: high above the table's centre.
 TIP_HOME = (0.0, 0.0, 0.3)
+# The model file's 20 solver iterations suit MJX's light tip; against the arm's stiff servos they
+# leave contacts unconverged and can launch a struck box off the table.
+ARM_SOLVER_ITERATIONS = 50
 
 
 def load_spec(path: str | Path = MODEL_PATH) -> mujoco.MjSpec:
@@ -85,15 +88,46 @@ def _drop_obstacles(spec: mujoco.MjSpec) -> None:
 
 
 def full_model(
-    with_obstacles: bool = True, params: ObjectParams | None = None, path=MODEL_PATH
+    with_obstacles: bool = True,
+    params: ObjectParams | None = None,
+    path=MODEL_PATH,
+    primitive_cylinders: bool = False,
+    solver_iterations: int = ARM_SOLVER_ITERATIONS,
 ) -> mujoco.MjModel:
-    """The UR5 arm, gripper, table and objects, for plain MuJoCo."""
+    """The UR5 arm, gripper, table and objects: the twin's model in plain MuJoCo, and the MJX
+    environment's with ``EnvConfig(robot="arm")``. The solver runs at least ``solver_iterations``
+    iterations and line-search iterations; ``primitive_cylinders`` as in :func:`tip_model`."""
     spec = load_spec(path)
+    if primitive_cylinders and with_obstacles:
+        _use_primitive_cylinders(spec)
     if not with_obstacles:
         _drop_obstacles(spec)
     if params is not None:
         write_params_spec(spec, params)
-    return spec.compile()
+    model = spec.compile()
+    model.opt.iterations = max(model.opt.iterations, solver_iterations)
+    model.opt.ls_iterations = max(model.opt.ls_iterations, solver_iterations)
+    return model
+
+
+@dataclasses.dataclass(frozen=True)
+class ArmServos:
+    """The arm's six joint servos in a model with the arm: their actuators, in ``ARM_JOINTS``
+    order, and the velocity lead (s) that makes each a PD tracker of a moving set point."""
+
+    actuator_ids: np.ndarray  # [6] int
+    velocity_lead: np.ndarray  # [6]
+
+    @staticmethod
+    def of(model: mujoco.MjModel) -> ArmServos:
+        joint_ids = [model.joint(name).id for name in ARM_JOINTS]
+        actuators = np.array([int(np.flatnonzero(model.actuator_trnid[:, 0] == j)[0]) for j in joint_ids])
+        kp = model.actuator_gainprm[actuators, 0]
+        kv = -model.actuator_biasprm[actuators, 2]
+        damping = model.dof_damping[[int(model.joint(name).dofadr[0]) for name in ARM_JOINTS]]
+        # A position servo lags a moving set point by (kv + damping) / kp times its velocity;
+        # leading the set point by as much cancels the lag.
+        return ArmServos(actuator_ids=actuators, velocity_lead=(kv + damping) / kp)
 
 
 def tip_model(

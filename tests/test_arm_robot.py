@@ -1,0 +1,87 @@
+"""``EnvConfig(robot="arm")``: the MJX environment strikes with the whole UR5, as the twin does.
+
+Under MuJoCo Warp (on Warp's CPU backend here) the environment's strike of each parity case ends
+where the plain-MuJoCo twin's does once the twin's arm is at rest when its stroke starts: with a
+dwell of 0.5 s, 0.001 to 0.017 mm apart on the 8 cases (seed 5). The twin's default dwell leaves
+its arm turning at up to 0.14 rad/s at the stroke's start, which moves the target by 0.2 to
+14.5 mm (median 4.4 mm) against the environment's arm placed at rest; the tip model ends a median
+6.9 mm away under Warp whatever the dwell. The arm under MJX-JAX compiles for a minute on two
+cores and is not in the suite. Skipped where warp-lang is not installed.
+"""
+
+import sys
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjx_strike import EnvConfig, StrikeEnv
+from mjx_strike.envs.mujoco_twin import DWELL_TIME, MujocoStrikeEnv
+from mjx_strike.sim import model as model_lib
+from mjx_strike.sim.mjx_backend import warp_available
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
+from arm_parity import environment_strikes, parity_cases  # noqa: E402
+
+warp_only = pytest.mark.skipif(not warp_available(), reason='warp-lang is not installed (pip install -e ".[warp]")')
+RESTING_DWELL = 0.5
+
+
+def test_an_unknown_robot_is_named():
+    with pytest.raises(ValueError, match="robot must be one of"):
+        EnvConfig(robot="gripper").validate()
+
+
+@pytest.fixture(scope="module")
+def arm_strikes():
+    cases = parity_cases(seed=5, count=8)
+    env = StrikeEnv(EnvConfig(task="lowlevel", robot="arm", impl="warp"))
+    finals = environment_strikes(env, cases)
+    twins = {
+        dwell: np.array([MujocoStrikeEnv(scene, dwell_time=dwell).step(action).target_pose for scene, action in cases])
+        for dwell in (RESTING_DWELL, DWELL_TIME)
+    }
+    starts = np.array([scene.target_pose for scene, _ in cases])
+    return env, starts, finals, twins
+
+
+@warp_only
+def test_the_arm_environment_strikes_where_a_resting_twin_does(arm_strikes):
+    _, starts, finals, twins = arm_strikes
+    gap = np.linalg.norm(finals[:, :2] - twins[RESTING_DWELL][:, :2], axis=1)
+    push = np.linalg.norm(finals[:, :2] - starts[:, :2], axis=1)
+    assert np.all((push > 0.03) & (push < 0.06)), np.round(1e3 * push, 1)
+    assert np.all(gap < 1e-4), np.round(1e3 * gap, 3)
+
+
+@warp_only
+def test_against_the_default_twin_the_arm_is_no_worse_than_the_tip_models_bound(arm_strikes):
+    _, _, finals, twins = arm_strikes
+    gap = np.linalg.norm(finals[:, :2] - twins[DWELL_TIME][:, :2], axis=1)
+    assert np.median(gap) < 0.010, np.round(1e3 * gap, 1)
+
+
+@warp_only
+def test_a_placed_arm_rests_with_its_tip_home_and_the_objects_settled(arm_strikes):
+    env = arm_strikes[0]
+    state = jax.jit(env.reset)(jax.random.split(jax.random.PRNGKey(3), 2))
+    tip = np.asarray(state.data.site_xpos[:, env.index.tip_site])
+    np.testing.assert_allclose(tip, np.broadcast_to(model_lib.TIP_HOME, tip.shape), atol=1e-3)
+    speeds = np.abs(np.asarray(state.data.qvel))
+    assert speeds.max() < 1e-2, speeds.max()
+
+
+@warp_only
+def test_the_global_task_steps_with_the_arm_among_true_cylinders():
+    env = StrikeEnv(EnvConfig(task="global", robot="arm", impl="warp", render_heightmap=False))
+    assert env.index.primitive_cylinders
+    start = jax.jit(env.reset)(jax.random.split(jax.random.PRNGKey(0), 2))
+    after = jax.jit(env.step)(start, jnp.asarray([0, 8]))
+    assert np.all(np.asarray(after.valid))
+    executed = ~np.asarray(after.metrics["unreachable"] | after.metrics["blocked"])
+    # The observation's first two entries are the target's position.
+    moved = np.linalg.norm(np.asarray(after.final_obs["vector"][:, :2] - start.obs["vector"][:, :2]), axis=1)
+    assert executed.any()
+    assert np.all(moved[executed] > 0.01), moved
