@@ -4,7 +4,7 @@ Both decode the strike with the same code; they differ in what drives the tip (a
 stiff slide servos against the six-joint arm on its joint servos, with the moves between strokes
 simulated) and in the solver (MJX runs the model file's 20 iterations; the twin converges with 50).
 On the 8 cases below (target size, pose and strike uniform; default friction and mass) the final
-target positions differ by 2.8 to 11.6 mm (median 7.9 mm) and the yaws by 0.04 to 0.21 rad
+target positions differ by 2.8 to 11.6 mm (median 7.4 mm) and the yaws by 0.04 to 0.21 rad
 (median 0.09 rad), for pushes of 32 to 52 mm in plain MuJoCo and 28 to 49 mm in MJX: most of the
 gap is MJX pushing about 5 mm less, the light tip yielding where the heavy arm does not. The
 contact itself is sensitive: moving the target by 1 mm and 0.01 rad has changed the twin's own
