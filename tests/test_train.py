@@ -117,6 +117,17 @@ def scripted_evaluation_start(state, env_config, edge_envs):
     return state.replace(learner=state.learner.replace(params=params, target_params=params), eval_start=eval_start)
 
 
+@pytest.fixture(scope="module", autouse=True)
+def cli_matmul_precision():
+    """The matrix-product precision ``train.py`` sets for its whole process, set for this module
+    too: it is part of what a compiled program is cached under, so that the fixtures' chunks and
+    the in-process command's are one program, compiled once, whichever test calls the command first."""
+    previous = jax.config.jax_default_matmul_precision
+    jax.config.update("jax_default_matmul_precision", "highest")
+    yield
+    jax.config.update("jax_default_matmul_precision", previous)
+
+
 @pytest.fixture(scope="module")
 def trainer():
     return make_train(TINY)
