@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 from mjx_strike import EnvConfig, StrikeEnv
+from mjx_strike.core.shapes import ShapeKind
 from mjx_strike.envs.mujoco_twin import DWELL_TIME, MujocoStrikeEnv
 from mjx_strike.sim import model as model_lib
 from mjx_strike.sim.mjx_backend import warp_available
@@ -73,9 +74,32 @@ def test_a_placed_arm_rests_with_its_tip_home_and_the_objects_settled(arm_strike
     assert speeds.max() < 1e-2, speeds.max()
 
 
+@pytest.fixture(scope="module")
+def global_arm():
+    return StrikeEnv(EnvConfig(task="global", robot="arm", impl="warp", render_heightmap=False))
+
+
 @warp_only
-def test_the_global_task_steps_with_the_arm_among_true_cylinders():
-    env = StrikeEnv(EnvConfig(task="global", robot="arm", impl="warp", render_heightmap=False))
+def test_arm_model_parameters_equal_a_model_compiled_with_them(global_arm):
+    env = global_arm
+    params = jax.tree.map(lambda x: x[0], jax.jit(jax.vmap(env.sample_params))(jax.random.split(jax.random.PRNGKey(4), 1)))
+    params = params.replace(obstacle_kind=jnp.asarray([ShapeKind.CYLINDER, ShapeKind.BOX], jnp.int32))
+    applied = jax.jit(env.model_for)(params)
+    compiled = model_lib.full_model(with_obstacles=True, params=params, primitive_cylinders=True)
+    index = env.index
+    for field, rows in (
+        ("geom_size", [index.target_geom, *index.obstacle_box_geoms, *index.obstacle_cylinder_geoms]),
+        ("geom_pos", list(index.object_geoms)),
+        ("body_mass", [index.target_body, *index.obstacle_bodies]),
+        ("body_inertia", [index.target_body, *index.obstacle_bodies]),
+    ):
+        got, want = np.asarray(getattr(applied, field))[rows], getattr(compiled, field)[rows]
+        np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-7, err_msg=field)
+
+
+@warp_only
+def test_the_global_task_steps_with_the_arm_among_true_cylinders(global_arm):
+    env = global_arm
     assert env.index.primitive_cylinders
     start = jax.jit(env.reset)(jax.random.split(jax.random.PRNGKey(0), 2))
     after = jax.jit(env.step)(start, jnp.asarray([0, 8]))

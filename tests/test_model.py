@@ -64,15 +64,16 @@ def test_only_the_striking_sphere_objects_and_table_collide():
     assert len(pairs) == 2 + 2 * 2 * 3 + 4
 
 
-def test_mjx_parameters_equal_a_model_compiled_with_them():
+@pytest.mark.parametrize("builder", [model_lib.tip_model, model_lib.full_model])
+def test_mjx_parameters_equal_a_model_compiled_with_them(builder):
     p = params()
-    base = model_lib.tip_model(with_obstacles=True)
+    base = builder(with_obstacles=True)
     index = model_lib.ModelIndex.of(base)
     mx = mjx.put_model(base)
     applied = jax.jit(
         lambda p: model_lib.apply_params_mjx(mx, index, p, model_lib.nominal_cylinder_meshes(mx, index))
     )(p)
-    compiled = model_lib.tip_model(with_obstacles=True, params=p)
+    compiled = builder(with_obstacles=True, params=p)
     expected = mjx.put_model(compiled)
     for field in ("geom_size", "geom_pos", "body_mass", "body_inertia"):
         got, want = np.asarray(getattr(applied, field)), np.asarray(getattr(expected, field))
