@@ -35,6 +35,17 @@ def test_an_unknown_robot_is_named():
         EnvConfig(robot="gripper").validate()
 
 
+def test_train_passes_the_robot_on_and_refuses_an_unknown_one_with_exit_2(tmp_path, capsys):
+    from mjx_strike import train
+    from mjx_strike.agent.config import TrainConfig
+
+    assert TrainConfig(robot="arm").env_config().robot == "arm"
+    out = tmp_path / "run"
+    assert train.main(["--robot", "gripper", "--out", str(out), "--no-progress"]) == 2
+    assert "robot must be one of" in capsys.readouterr().err
+    assert not out.exists()
+
+
 @pytest.fixture(scope="module")
 def arm_strikes():
     cases = parity_cases(seed=5, count=8)
