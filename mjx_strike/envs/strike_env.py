@@ -298,7 +298,8 @@ class StrikeTask:
 
     def place(self, params, target_pose, obstacle_poses, num_worlds: int = 1) -> mjx.Data:
         """Fresh physics data with the objects resting at the given poses and the drive at rest
-        with the tip at ``model.TIP_HOME``.
+        with the tip at ``model.TIP_HOME``; with the arm, the objects have settled for
+        ``settle_substeps`` (see :meth:`_settle`).
 
         ``num_worlds`` is the size of the batch this environment will be stepped in: MJX-Warp's
         contact buffers are shared by the batch (see :meth:`batch_axes`).
@@ -331,8 +332,9 @@ class StrikeTask:
 
     def _settle(self, params, data):
         """``data`` after the objects rested on the table for ``settle_substeps``, the drive
-        still: in the twin they rest while the arm approaches, and on a fresh contact's first
-        substeps MJX and plain MuJoCo part by millimetres (with the arm's solver; not so after)."""
+        still, as they rest in the twin while its arm approaches. Struck straight after placement,
+        MuJoCo Warp and plain MuJoCo part by up to 8 mm on the parity cases; after the rest, by
+        0.017 mm at most (against a twin whose arm is at rest when its stroke starts)."""
         model = self.model_for(params)
         return jax.lax.scan(lambda d, _: (mjx.step(model, d), None), data, None, length=self.settle_substeps)[0]
 
