@@ -1,6 +1,9 @@
-"""Fixtures shared by several test modules."""
+"""Fixtures shared by several test modules, and the session's compilation cache."""
 
+import os
+import shutil
 import signal
+import tempfile
 
 import jax
 import numpy as np
@@ -8,6 +11,34 @@ import pytest
 
 from mjx_strike.agent import checkpoint, networks
 from mjx_strike.scene.schema import Obstacle, Scene
+
+# Programs that take at least this long to compile are kept in the session's cache.
+CACHE_MIN_COMPILE_S = 0.2
+_cache_directory = None
+
+
+def pytest_configure(config):
+    """One XLA compilation cache for the session, empty at its start and removed at its end: a
+    program compiled again (by another jitted function of the same computation, or by a process
+    a test starts, such as evaluate.py and its worker processes, which inherit the directory
+    through the environment) is read back instead. Its key covers the program, the compiler
+    options, XLA_FLAGS and the versions, so only an identical compilation is ever reused. A cache
+    directory already set in the environment is left as it is."""
+    if os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+        return
+    directory = tempfile.mkdtemp(prefix="mjx-strike-tests-xla-cache-")
+    global _cache_directory
+    _cache_directory = directory
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = directory
+    os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = str(CACHE_MIN_COMPILE_S)
+    jax.config.update("jax_compilation_cache_dir", directory)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", CACHE_MIN_COMPILE_S)
+
+
+def pytest_unconfigure(config):
+    if _cache_directory:
+        del os.environ["JAX_COMPILATION_CACHE_DIR"], os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"]
+        shutil.rmtree(_cache_directory, ignore_errors=True)
 
 
 @pytest.fixture(scope="session")
