@@ -37,6 +37,21 @@ def test_checkpoint_round_trip(tmp_path):
     assert ckpt.read_checkpoint(path).step == 4 and sorted(os.listdir(path)) == ["4"]
 
 
+def test_restored_arrays_are_placed_as_the_template_is_so_nothing_compiles_again(tmp_path):
+    path = tmp_path / "checkpoint"
+    tree = example_tree()
+    committed = jax.device_put(jnp.arange(3.0), jax.devices()[0])
+    tree["committed"] = committed
+    ckpt.save_checkpoint(path, 1, "lowlevel", {}, tree)
+    restored = ckpt.restore_checkpoint(ckpt.read_checkpoint(path), tree)
+    assert [leaf.committed for leaf in jax.tree.leaves(restored)] == [leaf.committed for leaf in jax.tree.leaves(tree)]
+    assert restored["committed"].committed and not restored["learner"]["w"].committed
+    double = jax.jit(lambda t: jax.tree.map(lambda x: x * 2, t))
+    double(tree)
+    double(restored)
+    assert double._cache_size() == 1
+
+
 def test_checkpoint_of_another_shape_names_the_leaf(tmp_path):
     path = tmp_path / "checkpoint"
     ckpt.save_checkpoint(path, 1, "lowlevel", {}, example_tree())

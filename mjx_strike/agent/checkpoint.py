@@ -265,7 +265,14 @@ def restore_checkpoint(checkpoint: Checkpoint, template):
     leaves, treedef = jax.tree_util.tree_flatten(template)
     default = jax.sharding.SingleDeviceSharding(jax.devices()[0])
 
+    def uncommitted(leaf):
+        # Placed by jit without a sharding asked for: restored the same way, since a jitted
+        # function compiles anew for an array committed to its device.
+        return isinstance(leaf, jax.Array) and not leaf.committed
+
     def target(leaf):
+        if uncommitted(leaf):
+            return np.empty(leaf.shape, leaf.dtype)  # orbax reads into NumPy
         return jax.ShapeDtypeStruct(leaf.shape, leaf.dtype, sharding=getattr(leaf, "sharding", None) or default)
 
     wanted = {f"{i:05d}": target(leaf) for i, leaf in enumerate(leaves) if np.prod(leaf.shape)}
@@ -281,7 +288,9 @@ def restore_checkpoint(checkpoint: Checkpoint, template):
     restored = []
     for i, leaf in enumerate(leaves):
         name = f"{i:05d}"
-        if name in stored:
+        if uncommitted(leaf):
+            restored.append(jnp.asarray(stored[name]) if name in stored else jnp.zeros(leaf.shape, leaf.dtype))
+        elif name in stored:
             restored.append(stored[name])
         else:
             restored.append(jax.device_put(jnp.zeros(leaf.shape, leaf.dtype), target(leaf).sharding))
