@@ -334,7 +334,9 @@ class StrikeTask:
         """``data`` after the objects rested on the table for ``settle_substeps``, the drive
         still, as they rest in the twin while its arm approaches. Struck straight after placement,
         MuJoCo Warp and plain MuJoCo part by up to 8 mm on the parity cases; after the rest, by
-        0.017 mm at most (against a twin whose arm is at rest when its stroke starts)."""
+        0.017 mm at most (against a twin whose arm is at rest when its stroke starts); 5
+        substeps of rest still left 3.1 mm on one case. ``AutoReset`` places every environment at
+        every step, so the rest costs each batched strike its substeps."""
         model = self.model_for(params)
         return jax.lax.scan(lambda d, _: (mjx.step(model, d), None), data, None, length=self.settle_substeps)[0]
 
