@@ -43,3 +43,7 @@ def test_bad_arguments_exit_2(capsys):
     assert "--cases must be positive" in capsys.readouterr().err
     assert arm_parity.main(["--random", "2", "--strikes", "0"]) == 2
     assert "--strikes must be positive" in capsys.readouterr().err
+    assert arm_parity.main(["--robot", "arm", "--random", "2"]) == 2
+    assert "does not take --random" in capsys.readouterr().err
+    assert arm_parity.main(["--dwell-time", "-1"]) == 2
+    assert "--dwell-time must be >= 0" in capsys.readouterr().err

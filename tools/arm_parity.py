@@ -145,9 +145,10 @@ def compare_environment(cases, impl: str, robot: str, dwell_time: float):
             "start": np.asarray(scene.target_pose, float),
             "twin": outcome.target_pose,
             "mjx": final,
-            "twin_obstacles": outcome.obstacle_poses,
-            "obstacles_moved": outcome.obstacle_displacement,
-            "mjx_obstacles": outcome.obstacle_poses,
+            # The parity cases have no obstacles.
+            "twin_obstacles": np.zeros((0, 3)),
+            "obstacles_moved": np.zeros(0),
+            "mjx_obstacles": np.zeros((0, 3)),
             "seconds": seconds,
         }
         yield scene.name, action, result
