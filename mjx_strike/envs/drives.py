@@ -27,8 +27,6 @@ ROBOTS = ("tip", "arm")
 class TipDrive:
     """The striking sphere on slide servos (see ``model.tip_model``)."""
 
-    name = "tip"
-
     def __init__(self, with_obstacles: bool, primitive_cylinders: bool):
         self.with_obstacles = with_obstacles
         self.mj_model = self.build(primitive_cylinders)
@@ -56,8 +54,6 @@ class TipDrive:
 
 class ArmDrive:
     """The UR5 on its six joint servos (see ``model.full_model``), as the twin simulates it."""
-
-    name = "arm"
 
     def __init__(self, with_obstacles: bool, primitive_cylinders: bool):
         self.with_obstacles = with_obstacles
