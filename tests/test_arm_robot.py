@@ -46,6 +46,17 @@ def test_train_passes_the_robot_on_and_refuses_an_unknown_one_with_exit_2(tmp_pa
     assert not out.exists()
 
 
+def test_training_init_keeps_xlas_optimisations_where_its_reset_simulates():
+    from mjx_strike.agent.train import ONE_SHOT_COMPILER_OPTIONS, init_compiler_options
+
+    arm, tip = StrikeEnv(EnvConfig(robot="arm")), StrikeEnv(EnvConfig(robot="tip"))
+    assert arm.placement_substeps == arm.settle_substeps > 0
+    assert tip.placement_substeps == 0
+    # Unoptimised, the arm's rest at placement ran 400 times slower on a CPU.
+    assert init_compiler_options(arm) is None
+    assert init_compiler_options(tip) == ONE_SHOT_COMPILER_OPTIONS
+
+
 @pytest.fixture(scope="module")
 def arm_strikes():
     cases = parity_cases(seed=5, count=8)

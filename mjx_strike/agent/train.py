@@ -55,8 +55,14 @@ from mjx_strike.envs.rollout import Transition
 from mjx_strike.envs.strike_env import State, StrikeEnv
 
 # ``init`` runs once per training run, so its program is compiled without XLA's backend
-# optimisations.
+# optimisations, unless its reset simulates: the arm's 20 substeps of rest at placement ran 400
+# times slower so (8 environments on a CPU: 251 s against 0.6 s).
 ONE_SHOT_COMPILER_OPTIONS = {"xla_backend_optimization_level": 0}
+
+
+def init_compiler_options(env) -> dict | None:
+    """Compiler options for ``init``: the one-shot ones where its reset runs no physics."""
+    return None if env.placement_substeps else ONE_SHOT_COMPILER_OPTIONS
 
 
 @struct.dataclass
@@ -347,14 +353,14 @@ def make_train(config: TrainConfig) -> TrainFunctions:
     state_shapes = jax.eval_shape(init_state, jax.random.PRNGKey(0))
     if mesh is None:
         state_shardings = None
-        init = jax.jit(init_state, compiler_options=ONE_SHOT_COMPILER_OPTIONS)
+        init = jax.jit(init_state, compiler_options=init_compiler_options(env))
         run_chunk = jax.jit(chunk)
         traced_chunk = chunk
     else:
         specs = _state_specs(state_shapes, env)
         state_shardings = sharding.named_shardings(mesh, specs)
         metric_shardings = NamedSharding(mesh, P())
-        init = jax.jit(init_state, out_shardings=state_shardings, compiler_options=ONE_SHOT_COMPILER_OPTIONS)
+        init = jax.jit(init_state, out_shardings=state_shardings, compiler_options=init_compiler_options(env))
         sharded_chunk = sharding.data_parallel(chunk, mesh, in_specs=(specs,), out_specs=(specs, P()))
         run_chunk = jax.jit(sharded_chunk, out_shardings=(state_shardings, metric_shardings))
         traced_chunk = sharded_chunk

@@ -156,6 +156,8 @@ class StrikeTask:
         self.stroke_substeps = config.strike.stroke_substeps(self.timestep)
         self.settle_substeps = config.strike.settle_substeps(self.timestep)
         self.substeps_per_strike = self.stroke_substeps + self.settle_substeps
+        # The arm's placement lets the objects rest (see _settle); the tip's runs no physics.
+        self.placement_substeps = self.settle_substeps if config.robot == "arm" else 0
         self.num_obstacles = self.index.num_obstacles
         self.num_actions = strike_lib.NUM_ACTIONS
 
@@ -299,7 +301,7 @@ class StrikeTask:
     def place(self, params, target_pose, obstacle_poses, num_worlds: int = 1) -> mjx.Data:
         """Fresh physics data with the objects resting at the given poses and the drive at rest
         with the tip at ``model.TIP_HOME``; with the arm, the objects have settled for
-        ``settle_substeps`` (see :meth:`_settle`).
+        ``placement_substeps`` (see :meth:`_settle`).
 
         ``num_worlds`` is the size of the batch this environment will be stepped in: MJX-Warp's
         contact buffers are shared by the batch (see :meth:`batch_axes`).
@@ -326,19 +328,19 @@ class StrikeTask:
         else:
             data = mjx.make_data(self.mj_model)
         data = data.replace(qpos=qpos, ctrl=home_ctrl)
-        if self.config.robot == "arm":
+        if self.placement_substeps:
             data = self._settle(params, data)
         return data
 
     def _settle(self, params, data):
-        """``data`` after the objects rested on the table for ``settle_substeps``, the drive
+        """``data`` after the objects rested on the table for ``placement_substeps``, the drive
         still, as they rest in the twin while its arm approaches. Struck straight after placement,
         MuJoCo Warp and plain MuJoCo part by up to 8 mm on the parity cases; after the rest, by
         0.017 mm at most (against a twin whose arm is at rest when its stroke starts); 5
         substeps of rest still left 3.1 mm on one case. ``AutoReset`` places every environment at
         every step, so the rest costs each batched strike its substeps."""
         model = self.model_for(params)
-        return jax.lax.scan(lambda d, _: (mjx.step(model, d), None), data, None, length=self.settle_substeps)[0]
+        return jax.lax.scan(lambda d, _: (mjx.step(model, d), None), data, None, length=self.placement_substeps)[0]
 
     def object_poses(self, data):
         """Target pose [3] and obstacle poses [M, 3] (x, y, yaw) from physics data."""
