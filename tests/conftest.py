@@ -20,10 +20,10 @@ _cache_directory = None
 def pytest_configure(config):
     """One XLA compilation cache for the session, empty at its start and removed at its end: a
     program compiled again (by another jitted function of the same computation, or by a process
-    a test starts, such as evaluate.py and its worker processes, which inherit the directory
-    through the environment, as do pytest-xdist's workers) is read back instead. Its key covers the program, the compiler
-    options, XLA_FLAGS and the versions, so only an identical compilation is ever reused. A cache
-    directory already set in the environment is left as it is."""
+    a test starts, such as evaluate.py and its worker processes, or by a pytest-xdist worker, all
+    of which inherit the directory through the environment) is read back instead. Its key covers
+    the program, the compiler options, XLA_FLAGS and the versions, so only an identical
+    compilation is ever reused. A cache directory already set in the environment is left as it is."""
     if os.environ.get("JAX_COMPILATION_CACHE_DIR"):
         return
     directory = tempfile.mkdtemp(prefix="mjx-strike-tests-xla-cache-")
