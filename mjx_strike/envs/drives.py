@@ -7,8 +7,9 @@
   engines then differ only in the moves between strokes, which both skip here (the arm is placed
   at the pre-strike configuration and back home, at rest: those moves pass above every object).
 
-A drive owns its model, the drive's rest pose at home, and the servo commands of one strike;
-every command is the full ``ctrl`` vector of its model, one row per substep.
+A drive owns its model, the drive's rest pose at home, the servo commands of one strike (every
+command is the full ``ctrl`` vector of its model, one row per substep), and whether a placement
+lets the objects rest before the first strike (``rests_at_placement``).
 """
 
 from __future__ import annotations
@@ -26,6 +27,9 @@ ROBOTS = ("tip", "arm")
 
 class TipDrive:
     """The striking sphere on slide servos (see ``model.tip_model``)."""
+
+    # Left as the shipped policies were trained: objects struck straight after placement.
+    rests_at_placement = False
 
     def __init__(self, with_obstacles: bool, primitive_cylinders: bool):
         self.with_obstacles = with_obstacles
@@ -54,6 +58,9 @@ class TipDrive:
 
 class ArmDrive:
     """The UR5 on its six joint servos (see ``model.full_model``), as the twin simulates it."""
+
+    # The objects rest while the twin's arm approaches (see ``StrikeTask._settle``).
+    rests_at_placement = True
 
     def __init__(self, with_obstacles: bool, primitive_cylinders: bool):
         self.with_obstacles = with_obstacles

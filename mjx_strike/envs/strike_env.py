@@ -156,8 +156,8 @@ class StrikeTask:
         self.stroke_substeps = config.strike.stroke_substeps(self.timestep)
         self.settle_substeps = config.strike.settle_substeps(self.timestep)
         self.substeps_per_strike = self.stroke_substeps + self.settle_substeps
-        # The arm's placement lets the objects rest (see _settle); the tip's runs no physics.
-        self.placement_substeps = self.settle_substeps if config.robot == "arm" else 0
+        # Physics substeps a placement runs (see _settle); none where the drive does not rest.
+        self.placement_substeps = self.settle_substeps if self.drive.rests_at_placement else 0
         self.num_obstacles = self.index.num_obstacles
         self.num_actions = strike_lib.NUM_ACTIONS
 
