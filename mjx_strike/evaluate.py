@@ -54,6 +54,8 @@ def add_planner_arguments(parser: argparse.ArgumentParser) -> None:
     add("--collision-weight", type=float, help="planner's collision cost against path length (default 10; paper 1)")
     add("--planner-clearance", type=float, metavar="METRES",
         help="added to every collision radius of the planner (default 0.015; the paper's is 0)")
+    add("--planner-margin", type=float, metavar="METRES",
+        help="how far inside the table edge the planned path stays (default 0.04)")
     add("--waypoint-threshold", type=float, metavar="METRES",
         help="how close the target must come to an intermediate waypoint before the striker aims at the next "
         "(default: the 0.05 goal threshold, as the authors did)")
@@ -71,6 +73,7 @@ def evaluation_config(args, **more):
     return EvaluationConfig().with_flags(
         planner_collision_weight=args.collision_weight,
         planner_clearance=args.planner_clearance,
+        planner_margin=args.planner_margin,
         waypoint_threshold=args.waypoint_threshold,
         **more,
     )

@@ -340,6 +340,11 @@ def test_other_bad_arguments_exit_2(tmp_path, capsys):
     for flag, value in (("--collision-weight", "-1"), ("--planner-clearance", "nan")):
         code = evaluate_cli.main(["--scenes", "1", "--policy", "scripted", flag, value, "--json", str(results_path)])
         _assert_refused(code, capsys, results_path, f"{flag} must be a finite number >= 0")
+    for value, fragment in (("-0.01", "a finite number >= 0"), ("0.25", "less than the table's half-width 0.25 m")):
+        code = evaluate_cli.main(
+            ["--scenes", "1", "--policy", "scripted", "--planner-margin", value, "--json", str(results_path)]
+        )
+        _assert_refused(code, capsys, results_path, f"--planner-margin must be {fragment}")
     for value in ("0", "-0.01", "inf"):
         code = evaluate_cli.main(
             ["--scenes", "1", "--policy", "scripted", "--disturbance-threshold", value, "--json", str(results_path)]

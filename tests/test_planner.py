@@ -4,6 +4,7 @@
 import numpy as np
 
 from mjx_strike import evaluation
+from mjx_strike.core.shapes import TABLE_HALF_EXTENT
 from mjx_strike.scene.io import load_scenes
 
 
@@ -24,3 +25,16 @@ def test_planner_clearance_widens_the_collision_radii_and_the_detour():
     # The paper's cost cuts into a collision radius of this scene; ours keeps out of them.
     assert closest_approach(paper) < -0.01
     assert closest_approach(ours) > -1e-3
+
+
+def test_planner_margin_keeps_the_path_off_the_table_edge():
+    scene = load_scenes(evaluation.SCENES_PATH)[6]  # s07: its default path runs 5.5 cm from the edge
+
+    def closest_to_edge(config):
+        # Start and goal are the scene's; the waypoints between them are the planner's nodes.
+        inner = evaluation.plan_path(scene, config).path[1:-1]
+        return TABLE_HALF_EXTENT - np.abs(inner).max()
+
+    default = closest_to_edge(evaluation.EvaluationConfig())
+    assert evaluation.EvaluationConfig().planner_margin <= default + 1e-9 < 0.06
+    assert closest_to_edge(evaluation.EvaluationConfig(planner_margin=0.06)) >= 0.06 - 1e-9

@@ -8,6 +8,7 @@ import pytest
 from mjx_strike import EnvConfig, StrikeEnv, random_policy, rollout
 from mjx_strike.agent.dqn import epsilon_greedy
 from mjx_strike.agent.networks import LowLevelQNetwork
+from mjx_strike.core.shapes import TABLE_HALF_EXTENT, ShapeKind, bounding_radius
 
 N = 16
 
@@ -185,3 +186,26 @@ def test_random_policy_covers_every_strike():
     actions = np.asarray(policy(None, jnp.zeros((4096, 6)), jax.random.PRNGKey(0)))
     assert actions.shape == (4096,)
     assert set(np.unique(actions)) == set(range(16))
+
+
+def test_start_margin_keeps_targets_off_the_edge():
+    def starts(config, count=2048):
+        env = StrikeEnv(config)
+
+        def start(key):
+            params = env.sample_params(key)
+            target, _, _ = env.sample_layout(jax.random.fold_in(key, 1), params)
+            return target, bounding_radius(ShapeKind.BOX, params.target_size)
+
+        target, radius = jax.jit(jax.vmap(start))(jax.random.split(jax.random.PRNGKey(3), count))
+        # How far each target's bounding circle reaches towards its nearest edge.
+        return np.abs(np.asarray(target[:, :2])).max(1) + np.asarray(radius)
+
+    default = starts(EnvConfig(task="lowlevel"))
+    assert default.max() <= TABLE_HALF_EXTENT - EnvConfig.start_margin + 1e-6
+    anywhere = starts(EnvConfig(task="lowlevel", start_margin=0.0))
+    assert anywhere.max() <= TABLE_HALF_EXTENT + 1e-6
+    # Without the margin a fifth or more of the starts lie where the default never puts one.
+    assert np.mean(anywhere > TABLE_HALF_EXTENT - EnvConfig.start_margin) > 0.2
+    with pytest.raises(ValueError, match="start_margin must be in"):
+        EnvConfig(start_margin=0.2).validate()

@@ -47,6 +47,8 @@ class TrainConfig:
     obstacle_moved_threshold: float = EnvConfig.obstacle_moved_threshold
     # The global agent's fraction of layouts with the straight path blocked (EnvConfig).
     blocked_fraction: float = EnvConfig.blocked_fraction
+    # How far inside the table edge targets start (EnvConfig).
+    start_margin: float = EnvConfig.start_margin
     # The evaluation metric whose best value picks the policy file's snapshot (SELECT_METRICS).
     select_metric: str = "eval_success"
     # The networks may use faster matrix products than the physics, which needs full float32
@@ -77,6 +79,7 @@ class TrainConfig:
             obstacle_moved_penalty=self.obstacle_moved_penalty,
             obstacle_moved_threshold=self.obstacle_moved_threshold,
             blocked_fraction=self.blocked_fraction,
+            start_margin=self.start_margin,
             render_heightmap=False,
             impl=self.impl,
             robot=self.robot,
@@ -225,6 +228,12 @@ SETTINGS = (
         "blocked_fraction",
         float,
         "global agent: fraction of training layouts whose first obstacle blocks the straight path to the goal",
+    ),
+    (
+        "--start-margin",
+        "start_margin",
+        float,
+        "metres inside the table edge within which no episode's target starts",
     ),
     (
         "--select-metric",

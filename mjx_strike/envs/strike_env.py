@@ -67,7 +67,8 @@ class EnvConfig:
     friction_range: tuple[float, float] = (0.5, 1.1)
     target_mass_range: tuple[float, float] = (0.1, 0.4)
     obstacle_mass_range: tuple[float, float] = (0.05, 0.2)
-    # Targets start this far inside the table edge so a first strike cannot push them off.
+    # Targets start this far inside the table edge so a first strike cannot push them off; the
+    # evaluation's waypoints also run closer to the edge than that (EnvConfig.start_margin 0 trains there).
     start_margin: float = 0.05
     # Global task: the fraction of layouts whose first obstacle blocks the straight path to a goal
     # 0.25-0.4 m away, placed as the evaluation's generated scenes place theirs (core.layouts);
@@ -95,6 +96,13 @@ class EnvConfig:
             raise ValueError(f"EnvConfig.goal_threshold must be > 0, got {self.goal_threshold}")
         if not self.obstacle_moved_threshold > 0:
             raise ValueError(f"EnvConfig.obstacle_moved_threshold must be > 0, got {self.obstacle_moved_threshold}")
+        longest = TARGET_SIZE_RANGES["length"][1]
+        room = TABLE_HALF_EXTENT - float(bounding_radius(ShapeKind.BOX, [longest, longest, 0.0]))
+        if not 0.0 <= self.start_margin < room:
+            raise ValueError(
+                f"EnvConfig.start_margin must be in [0, {room:.3f}) m so that the largest target fits "
+                f"inside it, got {self.start_margin}"
+            )
         if not 0.0 <= self.blocked_fraction <= 1.0:
             raise ValueError(f"EnvConfig.blocked_fraction must be in [0, 1], got {self.blocked_fraction}")
         if self.task == LOWLEVEL and self.blocked_fraction > 0:

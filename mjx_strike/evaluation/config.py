@@ -9,6 +9,7 @@ from collections.abc import Callable
 from typing import Any
 
 from mjx_strike.core.rules import COLLISION_FREE_THRESHOLD
+from mjx_strike.core.shapes import TABLE_HALF_EXTENT
 from mjx_strike.envs.strike_env import EnvConfig
 from mjx_strike.scene.replicas import Perturbation
 from mjx_strike.scene.schema import ObjectDefaults
@@ -61,15 +62,18 @@ class EvaluationConfig:
 
     def with_flags(self, **values) -> EvaluationConfig:
         """This config with each value given (not None) set; ValueError, naming the command-line
-        flag, for a collision weight or clearance that is not a finite number >= 0 or a
-        disturbance or waypoint threshold that is not one > 0."""
+        flag, for a collision weight, clearance or planner margin that is not a finite number >= 0
+        (the margin also below the table's half-width) or a disturbance or waypoint threshold that
+        is not one > 0."""
         for field, value in values.items():
             if value is None:
                 continue
+            flag = _FLAGS.get(field, field).replace("_", "-")
             positive = field in ("disturbance_threshold", "waypoint_threshold")
             if not (math.isfinite(value) and (value > 0 if positive else value >= 0)):
-                flag = _FLAGS.get(field, field).replace("_", "-")
                 raise ValueError(f"--{flag} must be a finite number {'> 0' if positive else '>= 0'}, got {value}")
+            if field == "planner_margin" and value >= TABLE_HALF_EXTENT:
+                raise ValueError(f"--{flag} must be less than the table's half-width {TABLE_HALF_EXTENT} m, got {value}")
         return dataclasses.replace(self, **{field: v for field, v in values.items() if v is not None})
 
     def reach_threshold(self, final: bool) -> float:
