@@ -73,7 +73,9 @@ class EvaluationConfig:
             if not (math.isfinite(value) and (value > 0 if positive else value >= 0)):
                 raise ValueError(f"--{flag} must be a finite number {'> 0' if positive else '>= 0'}, got {value}")
             if field == "planner_margin" and value >= TABLE_HALF_EXTENT:
-                raise ValueError(f"--{flag} must be less than the table's half-width {TABLE_HALF_EXTENT} m, got {value}")
+                raise ValueError(
+                    f"--{flag} must be less than the table's half-width {TABLE_HALF_EXTENT} m, got {value}"
+                )
         return dataclasses.replace(self, **{field: v for field, v in values.items() if v is not None})
 
     def reach_threshold(self, final: bool) -> float:
