@@ -233,7 +233,7 @@ SETTINGS = (
         "--start-margin",
         "start_margin",
         float,
-        "metres inside the table edge within which no episode's target starts",
+        "metres inside the table edge within which no episode's target starts (its bounding circle)",
     ),
     (
         "--select-metric",

@@ -67,8 +67,8 @@ class EnvConfig:
     friction_range: tuple[float, float] = (0.5, 1.1)
     target_mass_range: tuple[float, float] = (0.1, 0.4)
     obstacle_mass_range: tuple[float, float] = (0.05, 0.2)
-    # Targets start this far inside the table edge so a first strike cannot push them off; the
-    # evaluation's waypoints also run closer to the edge than that (EnvConfig.start_margin 0 trains there).
+    # Targets start with their bounding circle this far inside the table edge so that a first
+    # strike cannot push them off. Planned paths run nearer the edge; 0 trains the striker there.
     start_margin: float = 0.05
     # Global task: the fraction of layouts whose first obstacle blocks the straight path to a goal
     # 0.25-0.4 m away, placed as the evaluation's generated scenes place theirs (core.layouts);
