@@ -107,6 +107,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     lookahead.add_argument("--lookahead-stalled-weight", type=float, default=1.0, metavar="W",
                            help="where no sequence scores above zero, charge obstacle disturbance at W of its cost "
                            "(default 1: never relax; 0: follow the A* path through the obstacle)")
+    lookahead.add_argument("--lookahead-detour", action="store_true",
+                           help="at an episode's first stalled decision, follow for the rest of it an A* path from the "
+                           "poses of that moment under the default planner cost, which keeps clear of the obstacles")
     physics = parser.add_argument_group("physics", "set on every scene evaluated, replacing what the scenes give "
                                         "(training ranges: friction 0.5 to 1.1, target 0.1 to 0.4 kg)")
     physics.add_argument("--friction", type=float, help="sliding friction of the objects")
@@ -151,7 +154,8 @@ def prepare(args, video_backend, tried):
         planner = Lookahead(
             LookaheadConfig(depth=args.lookahead_depth, physics_samples=args.lookahead_samples,
                             candidates=args.lookahead_candidates, seed=args.lookahead_seed,
-                            stalled_disturbance_weight=args.lookahead_stalled_weight),
+                            stalled_disturbance_weight=args.lookahead_stalled_weight,
+                            detour_when_stalled=args.lookahead_detour),
             config,
         )
     try:

@@ -10,16 +10,27 @@ from mjx_strike import evaluate as evaluate_cli
 from mjx_strike.evaluation.config import EvaluationConfig
 from mjx_strike.evaluation.episodes import run_lookahead
 from mjx_strike.evaluation.lookahead import Lookahead, LookaheadConfig, _guide_cost_to_go, rank_sequences
+from mjx_strike.evaluation.planner import collision_model
 from mjx_strike.scene import io as scene_io
 
 SHIPPED = scene_io.load_scenes("scenes/paper12.json")
 # s02: the straight path to the goal is free, 27 cm long.
 EASY = next(scene for scene in SHIPPED if scene.name == "s02")
+# s04: with the paper's planner cost the A* path runs 3.5 cm into a collision radius.
+BLOCKED = next(scene for scene in SHIPPED if scene.name == "s04")
+PAPER_COST = EvaluationConfig().with_flags(planner_collision_weight=1.0, planner_clearance=0.0)
 
 
 @pytest.fixture(scope="module")
 def planner():
-    return Lookahead(LookaheadConfig(candidates=4, physics_samples=1, seed=3))
+    return Lookahead(LookaheadConfig(candidates=4, physics_samples=1, seed=3, detour_when_stalled=True))
+
+
+def deepest_entry(guide, scene):
+    """How far (metres) the polyline ``guide`` [P, 2] runs inside the scene's bare collision radii."""
+    centers, radii = collision_model(scene)
+    points = np.concatenate([np.linspace(a, b, 20) for a, b in zip(guide[:-1], guide[1:])])
+    return float(np.max(radii - np.linalg.norm(points[:, None] - centers[None], axis=-1)))
 
 
 def test_cost_to_go_follows_the_guide_not_the_straight_line():
@@ -61,8 +72,22 @@ def test_the_planner_reaches_an_easy_shipped_goal_without_moving_obstacles(plann
     assert record["max_obstacle_displacement"] <= 0.01
     assert record["predictions"] >= 1 and 0 <= record["predictions_within_1cm"] <= record["predictions"]
     assert record["decision_time_s"] > 0
-    # A free straight path: some strike always makes progress without disturbing.
+    # A free straight path: some strike always makes progress without disturbing, so no detour.
     assert record["stalled_strikes"] == 0
+    assert record["detoured"] == 0 and record["detoured_at_strike"] is None
+
+
+def test_the_detour_keeps_out_of_the_radii_that_the_papers_cost_plans_through():
+    planner = Lookahead(LookaheadConfig(detour_when_stalled=True), PAPER_COST)
+    obstacles = np.array([obstacle.pose for obstacle in BLOCKED.obstacles])
+    assert deepest_entry(planner.guide(BLOCKED), BLOCKED) > 0.03
+    # From the scene's own poses, and from a target moved 2 cm further from the goal.
+    for target in (np.asarray(BLOCKED.target_pose), np.asarray(BLOCKED.target_pose) - [0.02, 0.0, 0.0]):
+        detour = planner.detour(BLOCKED, target, obstacles)
+        assert detour.shape == planner.guide(BLOCKED).shape
+        np.testing.assert_allclose(detour[0], target[:2])
+        np.testing.assert_allclose(detour[-1], BLOCKED.goal[:2], atol=1e-6)
+        assert deepest_entry(detour, BLOCKED) < 0.0
 
 
 def test_a_stalled_decision_relaxes_the_obstacle_penalties():

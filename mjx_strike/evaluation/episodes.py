@@ -14,6 +14,7 @@ figures draw.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
@@ -232,12 +233,19 @@ def run_lookahead(
     episode = _Episode(scene, env, config)
     guide = planner.guide(scene)
     seconds, errors, stalled = [], [], 0
+    detoured_at = None
     reason = f"goal not reached in {config.global_max_strikes} strikes"
     for number in range(1, config.global_max_strikes + 1):
         target, obstacles = env.object_poses()
         decision = planner.decide(scene, guide, target, obstacles, number)
-        seconds.append(decision.seconds)
         stalled += decision.stalled
+        if decision.stalled and planner.config.detour_when_stalled and detoured_at is None:
+            detoured_at = number
+            guide = planner.detour(scene, target, obstacles)
+            spent = decision.seconds
+            decision = planner.decide(scene, guide, target, obstacles, number)
+            decision = dataclasses.replace(decision, seconds=spent + decision.seconds)
+        seconds.append(decision.seconds)
         outcome = episode.strike(_RankedStrikes(decision.ranked), None)
         if outcome.executed and outcome.action == decision.ranked[0]:
             errors.append(float(np.linalg.norm(outcome.target_pose[:2] - decision.predicted_xy)))
@@ -253,6 +261,9 @@ def run_lookahead(
         predictions=len(errors),
         predictions_within_1cm=int(np.sum(np.asarray(errors) <= PREDICTION_TOLERANCE)),
         stalled_strikes=stalled,
+        # 1 where a stalled decision switched the guide to the detour (lookahead module docstring).
+        detoured=int(detoured_at is not None),
+        detoured_at_strike=detoured_at,
         planned_path=np.round(guide, 5).tolist(),
     )
 

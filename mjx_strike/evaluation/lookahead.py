@@ -19,7 +19,11 @@ every strike along it disturbs the obstacle, and a planner that will not pay for
 and returns until the strikes run out. So where no sequence scores above zero, the decision is
 *stalled*: the sequences are ranked again with their disturbance charged at
 ``stalled_disturbance_weight`` of its cost (1 by default: never relax; 0: follow the guide
-through, as the A* striker would).
+through, as the A* striker would). With ``detour_when_stalled`` the episode's first stalled
+decision instead switches the guide, for the rest of the episode, to a detour: the A* path from
+the poses of that moment under the project's default planner cost (collision radii widened and
+collisions weighed 10 times, ``EvaluationConfig``), which leaves the radii wherever it can; the
+decision is then made again along it.
 
 The tip model stands in for the arm that executes the strike, so its prediction errs by the
 MJX-to-arm gap (README, parity); each decision records the best sequence's predicted first-strike
@@ -65,6 +69,7 @@ class LookaheadConfig:
     obstacle_moved_penalty: float = 50.0
     obstacle_moved_threshold: float = 0.005
     stalled_disturbance_weight: float = 1.0
+    detour_when_stalled: bool = False
     seed: int = 0
 
     def validate(self) -> None:
@@ -223,13 +228,36 @@ class Lookahead:
         planned once per episode: replanned from poses inside an obstacle's collision radius, A*
         first leaves the radius, so the path would swing from one side of the obstacle to the
         other between strikes."""
+        return self._padded_guide(scene, self.evaluation)
+
+    @staticmethod
+    def _padded_guide(scene: Scene, evaluation: EvaluationConfig) -> np.ndarray:
         try:
-            path = np.asarray(plan_path(scene, self.evaluation).path, float)
+            path = np.asarray(plan_path(scene, evaluation).path, float)
         except astar.NoPathError:
             path = np.array([scene.target_pose[:2], scene.goal[:2]], float)
         if len(path) > GUIDE_POINTS:
             raise ValueError(f"scene {scene.name!r}: its A* path has {len(path)} points, more than {GUIDE_POINTS}")
         return np.concatenate([path, np.repeat(path[-1:], GUIDE_POINTS - len(path), 0)])
+
+    def detour(self, scene: Scene, target, obstacles) -> np.ndarray:
+        """The detour guide (module docstring) from the current target pose [3] and obstacle poses
+        [K, 3], padded as :meth:`guide`'s."""
+        now = dataclasses.replace(
+            scene,
+            target_pose=tuple(float(v) for v in target),
+            obstacles=tuple(
+                dataclasses.replace(obstacle, pose=tuple(float(v) for v in pose))
+                for obstacle, pose in zip(scene.obstacles, obstacles)
+            ),
+        )
+        default = EvaluationConfig()
+        clear = dataclasses.replace(
+            self.evaluation,
+            planner_clearance=default.planner_clearance,
+            planner_collision_weight=default.planner_collision_weight,
+        )
+        return self._padded_guide(now, clear)
 
     def decide(self, scene: Scene, guide, target, obstacles, strike_number: int) -> Decision:
         """Rank the first strikes from the current poses (target [3], the scene's obstacles [K, 3])
