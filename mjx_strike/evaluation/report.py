@@ -119,7 +119,7 @@ def format_table(results: dict) -> str:
                 f"{s['mean_stalled_strikes']:.1f} decisions per episode stalled: no candidate sequence scored above "
                 "zero (--lookahead-stalled-weight sets what they charge for disturbance)"
             )
-        if "mean_detoured" in s:
+        if s.get("mean_detoured"):
             lines.append(f"{100 * s['mean_detoured']:.0f}% of episodes switched to the detour (--lookahead-detour)")
     if replicas > 1:
         lines += ["", "Scenes whose replicas spread most in APD x 1e-3 (mean, min to max)"]
