@@ -11,6 +11,7 @@ from mjx_strike.evaluation.config import EvaluationConfig
 from mjx_strike.evaluation.episodes import run_lookahead
 from mjx_strike.evaluation.lookahead import Lookahead, LookaheadConfig, _guide_cost_to_go, rank_sequences
 from mjx_strike.evaluation.planner import collision_model
+from mjx_strike.evaluation.scene_sets import scene_set
 from mjx_strike.scene import io as scene_io
 
 SHIPPED = scene_io.load_scenes("scenes/paper12.json")
@@ -23,7 +24,8 @@ PAPER_COST = EvaluationConfig().with_flags(planner_collision_weight=1.0, planner
 
 @pytest.fixture(scope="module")
 def planner():
-    return Lookahead(LookaheadConfig(candidates=4, physics_samples=1, seed=3, detour_when_stalled=True))
+    # The paper's planner cost plans s02's free straight path as the default cost does.
+    return Lookahead(LookaheadConfig(candidates=4, physics_samples=1, seed=3, detour_when_stalled=True), PAPER_COST)
 
 
 def deepest_entry(guide, scene):
@@ -77,8 +79,7 @@ def test_the_planner_reaches_an_easy_shipped_goal_without_moving_obstacles(plann
     assert record["detoured"] == 0 and record["detoured_at_strike"] is None
 
 
-def test_the_detour_keeps_out_of_the_radii_that_the_papers_cost_plans_through():
-    planner = Lookahead(LookaheadConfig(detour_when_stalled=True), PAPER_COST)
+def test_the_detour_keeps_out_of_the_radii_that_the_papers_cost_plans_through(planner):
     obstacles = np.array([obstacle.pose for obstacle in BLOCKED.obstacles])
     assert deepest_entry(planner.guide(BLOCKED), BLOCKED) > 0.03
     # From the scene's own poses, and from a target moved 2 cm further from the goal.
@@ -115,3 +116,15 @@ def test_evaluate_rejects_impossible_lookahead_settings(capsys, flags, message):
     assert evaluate_cli.main(["--scenes", "1", "--frameworks", "mjx_lookahead", *flags,
                               "--json", "unused.json"]) == 2
     assert message in capsys.readouterr().err
+
+
+def test_a_stalled_episode_detours_round_the_obstacle_that_the_papers_path_runs_through(planner):
+    # r91 of the README's random scenes: no first strike along the paper's path scores above zero.
+    scene = next(scene for scene in scene_set(random=100, seed=1) if scene.name == "r91")
+    assert deepest_entry(planner.guide(scene), scene) > 0.0
+    record = run_lookahead(scene, planner, PAPER_COST)
+    assert record["detoured"] == 1 and record["detoured_at_strike"] == 1
+    assert record["stalled_strikes"] >= 1
+    assert deepest_entry(np.asarray(record["planned_path"]), scene) < 0.0
+    assert record["success"], record["reason"]
+    assert record["max_obstacle_displacement"] <= 0.01
