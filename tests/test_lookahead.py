@@ -10,7 +10,7 @@ from mjx_strike import evaluate as evaluate_cli
 from mjx_strike.evaluation.config import EvaluationConfig
 from mjx_strike.evaluation.episodes import run_lookahead
 from mjx_strike.evaluation.lookahead import Lookahead, LookaheadConfig, _guide_cost_to_go, rank_sequences
-from mjx_strike.evaluation.planner import collision_model
+from mjx_strike.evaluation.planner import _segment_distances, collision_model
 from mjx_strike.evaluation.scene_sets import scene_set
 from mjx_strike.scene import io as scene_io
 
@@ -31,8 +31,7 @@ def planner():
 def deepest_entry(guide, scene):
     """How far (metres) the polyline ``guide`` [P, 2] runs inside the scene's bare collision radii."""
     centers, radii = collision_model(scene)
-    points = np.concatenate([np.linspace(a, b, 20) for a, b in zip(guide[:-1], guide[1:])])
-    return float(np.max(radii - np.linalg.norm(points[:, None] - centers[None], axis=-1)))
+    return float(max(np.max(radii - _segment_distances(a, b, centers)) for a, b in zip(guide[:-1], guide[1:])))
 
 
 def test_cost_to_go_follows_the_guide_not_the_straight_line():
