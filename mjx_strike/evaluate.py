@@ -32,7 +32,7 @@ from importlib import resources
 from pathlib import Path
 
 from mjx_strike.core.rules import COLLISION_FREE_THRESHOLD
-from mjx_strike.evaluation.frameworks import DEFAULT_FRAMEWORKS, FRAMEWORKS
+from mjx_strike.evaluation.frameworks import DEFAULT_FRAMEWORKS, FRAMEWORKS, LOOKAHEAD_PROPOSERS
 from mjx_strike.sim.gl_backend import choose_gl_backend
 from mjx_strike.termination import sigterm_as_interrupt
 
@@ -100,7 +100,11 @@ def parse_args(argv=None) -> argparse.Namespace:
     lookahead.add_argument("--lookahead-depth", type=int, default=1, choices=(1, 2),
                            help="strikes per candidate sequence: 16 or 256 sequences (default 1)")
     lookahead.add_argument("--lookahead-candidates", type=int, default=16, metavar="C",
-                           help="first strikes simulated: all 16, or the C pushing closest along the A* path")
+                           help="first strikes simulated: all 16, or C proposed by --lookahead-proposer")
+    lookahead.add_argument("--lookahead-proposer", choices=LOOKAHEAD_PROPOSERS, default="direction",
+                           help="who proposes fewer than 16 first strikes: 'direction', those pushing closest along "
+                           "the A* path (default); 'striker', the low-level striker's (--lowlevel-checkpoint) "
+                           "top-ranked towards the path ahead")
     lookahead.add_argument("--lookahead-samples", type=int, default=1, metavar="K",
                            help="physics draws (friction, masses) each sequence runs under (default 1)")
     lookahead.add_argument("--lookahead-seed", type=int, default=0, help="seed of those draws (default 0)")
@@ -133,6 +137,25 @@ def parse_args(argv=None) -> argparse.Namespace:
     return parser.parse_args(argv)
 
 
+def lookahead_planner(args, config):
+    """The ``mjx_lookahead`` planner of the flags; with ``--lookahead-proposer striker`` it loads the
+    low-level checkpoint (``checkpoint.CheckpointError`` where that fails)."""
+    from mjx_strike.evaluation.lookahead import Lookahead, LookaheadConfig
+    from mjx_strike.evaluation.policies import load_policy
+
+    striker = None
+    if args.lookahead_proposer == "striker":
+        if args.policy == "scripted":
+            raise ValueError("--lookahead-proposer striker needs the learned striker; --policy scripted has none")
+        striker = load_policy(args.lowlevel_checkpoint, "lowlevel")
+    lookahead_config = LookaheadConfig(
+        depth=args.lookahead_depth, physics_samples=args.lookahead_samples, candidates=args.lookahead_candidates,
+        proposer=args.lookahead_proposer, seed=args.lookahead_seed,
+        stalled_disturbance_weight=args.lookahead_stalled_weight, detour_when_stalled=args.lookahead_detour,
+    )
+    return Lookahead(lookahead_config, config, striker)
+
+
 def prepare(args, video_backend, tried):
     """Everything a run needs, checked before any episode: (config, scenes, policies, notes,
     recorders, output files, episode log identity, finished episodes)."""
@@ -147,23 +170,17 @@ def prepare(args, video_backend, tried):
     scenes = with_physics(scenes, args.friction, args.target_mass, args.obstacle_mass)
     check_model_fits(scenes)
     checkpoints = {"astar_lowlevel": args.lowlevel_checkpoint, "global_rl": args.global_checkpoint}
-    planner = None
-    if "mjx_lookahead" in args.frameworks:
-        from mjx_strike.evaluation.lookahead import Lookahead, LookaheadConfig
-
-        planner = Lookahead(
-            LookaheadConfig(depth=args.lookahead_depth, physics_samples=args.lookahead_samples,
-                            candidates=args.lookahead_candidates, seed=args.lookahead_seed,
-                            stalled_disturbance_weight=args.lookahead_stalled_weight,
-                            detour_when_stalled=args.lookahead_detour),
-            config,
-        )
+    flags = {"astar_lowlevel": "--lowlevel-checkpoint", "global_rl": "--global-checkpoint"}
     try:
+        planner = None
+        if "mjx_lookahead" in args.frameworks:
+            planner = lookahead_planner(args, config)
         chosen, notes = policies.framework_policies(args.frameworks, checkpoints, args.policy == "scripted", planner)
     except CheckpointError as error:
-        flags = {"astar_lowlevel": "--lowlevel-checkpoint", "global_rl": "--global-checkpoint"}
-        missing = [flags[f] for f in FRAMEWORKS
-                   if f in args.frameworks and f in checkpoints and not Path(checkpoints[f]).is_file()]
+        needed = [f for f in FRAMEWORKS if f in args.frameworks and f in checkpoints]
+        if planner is None and "mjx_lookahead" in args.frameworks:
+            needed = ["astar_lowlevel"]  # the lookahead's proposer, the striker, did not load
+        missing = [flags[f] for f in needed if not Path(checkpoints[f]).is_file()]
         hint = "".join(f" (train one with train.py or pass {flag}; --policy scripted runs A* without one)"
                        for flag in missing[:1])
         raise ValueError(f"checkpoint {error}{hint}") from error

@@ -2,6 +2,8 @@
 it reaches the goal of an easy shipped scene in plain MuJoCo with the whole arm, and its decisions
 repeat for a fixed seed."""
 
+import pickle
+
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -11,6 +13,7 @@ from mjx_strike.evaluation.config import EvaluationConfig
 from mjx_strike.evaluation.episodes import run_lookahead
 from mjx_strike.evaluation.lookahead import Lookahead, LookaheadConfig, _guide_cost_to_go, rank_sequences
 from mjx_strike.evaluation.planner import _segment_distances, collision_model
+from mjx_strike.evaluation.policies import load_policy
 from mjx_strike.evaluation.scene_sets import scene_set
 from mjx_strike.scene import io as scene_io
 
@@ -44,7 +47,7 @@ def test_cost_to_go_follows_the_guide_not_the_straight_line():
 def test_candidate_first_strikes_push_along_the_guide(planner):
     guide = planner.guide(EASY)
     lengths = np.linalg.norm(np.diff(guide, axis=0), axis=1)
-    first = planner.first_strikes(np.asarray(EASY.target_pose), guide, lengths)
+    first = planner.first_strikes(np.asarray(EASY.target_pose), EASY.goal[2], guide, lengths)
     heading = np.arctan2(*(np.subtract(EASY.goal[:2], EASY.target_pose[:2]))[::-1])
     angles = 2 * np.pi * first / 16
     assert len(first) == 4
@@ -52,6 +55,29 @@ def test_candidate_first_strikes_push_along_the_guide(planner):
     gaps = np.sort(np.abs((angles - heading + np.pi) % (2 * np.pi) - np.pi))
     assert gaps[0] <= np.pi / 16 + 1e-6 and gaps[-1] <= 2 * np.pi / 8 + 1e-6
     assert planner.sequences(first).shape == (4, 1)
+
+
+def test_the_striker_proposes_its_top_ranked_strikes_towards_the_path_ahead():
+    striker = load_policy("checkpoints/lowlevel.msgpack", "lowlevel")
+    proposing = Lookahead(LookaheadConfig(candidates=3, proposer="striker"), PAPER_COST, striker)
+    guide = proposing.guide(EASY)
+    lengths = np.linalg.norm(np.diff(guide, axis=0), axis=1)
+    target = np.asarray(EASY.target_pose)
+    first = proposing.first_strikes(target, EASY.goal[2], guide, lengths)
+    # s02's path is the straight line: the striker aims 10 cm along it (the A* striker's farthest
+    # aim: the 5 cm waypoint threshold plus one 5 cm planner step).
+    direction = np.subtract(EASY.goal[:2], target[:2]) / np.linalg.norm(np.subtract(EASY.goal[:2], target[:2]))
+    aim = target[:2] + 0.10 * direction
+    expected = striker.ranked_actions(np.array([*target, *aim, EASY.goal[2]], np.float32))[:3]
+    assert first.tolist() == expected
+    # Its favourite pushes within 45 degrees of the goal's direction.
+    gap = (2 * np.pi * first[0] / 16 - np.arctan2(direction[1], direction[0]) + np.pi) % (2 * np.pi) - np.pi
+    assert abs(gap) <= np.pi / 4 + 1e-6
+    # Worker processes get the striker with the planner.
+    copy = pickle.loads(pickle.dumps(proposing))
+    assert copy.first_strikes(target, EASY.goal[2], guide, lengths).tolist() == expected
+    with pytest.raises(ValueError, match="needs a low-level striker"):
+        Lookahead(LookaheadConfig(candidates=3, proposer="striker"), PAPER_COST)
 
 
 def test_decisions_repeat_for_a_seed_and_the_draws_differ_between_strikes(planner):
@@ -110,6 +136,8 @@ def test_a_stalled_decision_relaxes_the_obstacle_penalties():
 @pytest.mark.parametrize("flags, message", [
     (["--lookahead-samples", "0"], "physics_samples must be >= 1"),
     (["--lookahead-stalled-weight", "1.5"], "stalled_disturbance_weight must be in [0, 1]"),
+    (["--lookahead-proposer", "striker", "--policy", "scripted"], "--policy scripted has none"),
+    (["--lookahead-proposer", "striker", "--lowlevel-checkpoint", "missing.msgpack"], "--lowlevel-checkpoint"),
 ])
 def test_evaluate_rejects_impossible_lookahead_settings(capsys, flags, message):
     assert evaluate_cli.main(["--scenes", "1", "--frameworks", "mjx_lookahead", *flags,

@@ -4,7 +4,7 @@ At every strike, from the current poses of the target and the obstacles (sizes k
 scene; friction and masses unknown, so drawn ``physics_samples`` times from the training ranges),
 every sequence of ``depth`` strikes runs under every physics sample in one batched MJX rollout of
 the global task's tip model: ``candidates`` first strikes (all 16 by default; otherwise those
-pushing closest to the guide's direction, below) followed by every strike. Each simulated strike is scored by the
+proposed by ``proposer``, below) followed by every strike. Each simulated strike is scored by the
 environment's own rule (``rules.strike_outcome``: the goal bonus, the out-of-bounds penalty, and
 the obstacle penalties ``collision_penalty`` per metre and ``obstacle_moved_penalty`` per obstacle
 moved beyond its threshold), with the distance term measured along a guide instead of straight
@@ -25,6 +25,12 @@ the poses of that moment under the project's default planner cost (collision rad
 collisions weighed 10 times, ``EvaluationConfig``), which leaves the radii wherever it can; the
 decision is then made again along it.
 
+Fewer than 16 first strikes are proposed by ``proposer``: "direction" takes those pushing closest
+to the direction from the target to the guide one push ahead; "striker" asks the learned low-level
+striker (the A* framework's) for its top-ranked strikes towards the guide point as far ahead as the
+A* framework's striker aims at most (its waypoint threshold plus one planner step), so that the
+search chooses among the striker's strikes the one whose simulated outcome keeps to the path.
+
 The tip model stands in for the arm that executes the strike, so its prediction errs by the
 MJX-to-arm gap (README, parity); each decision records the best sequence's predicted first-strike
 target position, which the episode compares with what the arm then did.
@@ -42,11 +48,13 @@ import numpy as np
 
 from mjx_strike.core import rules
 from mjx_strike.core.strike import NUM_ACTIONS
-from mjx_strike.core.tasks import GLOBAL
+from mjx_strike.core.tasks import GLOBAL, LOWLEVEL
 from mjx_strike.envs.mujoco_twin import scene_to_params
+from mjx_strike.envs.observation import observe
 from mjx_strike.envs.strike_env import EnvConfig, StrikeTask
 from mjx_strike.evaluation import astar
-from mjx_strike.evaluation.config import EvaluationConfig
+from mjx_strike.evaluation.config import EvaluationConfig, Policy
+from mjx_strike.evaluation.frameworks import LOOKAHEAD_PROPOSERS
 from mjx_strike.evaluation.planner import plan_path
 from mjx_strike.scene.schema import Scene
 from mjx_strike.sim import model as model_lib
@@ -59,12 +67,14 @@ GUIDE_POINTS = 64
 class LookaheadConfig:
     """How the planner searches. ``depth`` strikes per candidate sequence (16 ** depth sequences),
     each under ``physics_samples`` draws of friction and masses; ``seed`` makes the draws (and so
-    every decision) repeat. The penalties score a simulated strike as the environment's rule does
-    (per metre of summed obstacle displacement, and per obstacle moved beyond the threshold)."""
+    every decision) repeat. ``proposer`` picks the ``candidates`` first strikes (module
+    docstring). The penalties score a simulated strike as the environment's rule does (per metre
+    of summed obstacle displacement, and per obstacle moved beyond the threshold)."""
 
     depth: int = 1
     physics_samples: int = 1
     candidates: int = NUM_ACTIONS
+    proposer: str = "direction"
     collision_penalty: float = 1000.0
     obstacle_moved_penalty: float = 50.0
     obstacle_moved_threshold: float = 0.005
@@ -79,6 +89,10 @@ class LookaheadConfig:
             raise ValueError(f"lookahead physics_samples must be >= 1, got {self.physics_samples}")
         if not 1 <= self.candidates <= NUM_ACTIONS:
             raise ValueError(f"lookahead candidates must be in [1, {NUM_ACTIONS}], got {self.candidates}")
+        if self.proposer not in LOOKAHEAD_PROPOSERS:
+            raise ValueError(
+                f"lookahead proposer must be one of {', '.join(LOOKAHEAD_PROPOSERS)}, got {self.proposer!r}"
+            )
         if not 0.0 <= self.stalled_disturbance_weight <= 1.0:
             raise ValueError(
                 f"lookahead stalled_disturbance_weight must be in [0, 1], got {self.stalled_disturbance_weight}"
@@ -110,12 +124,22 @@ def _guide_cost_to_go(points, guide, lengths):
 
 class Lookahead:
     """The planner of one evaluation process: its MJX task and jitted rollout, built once and
-    reused for every scene (sizes, poses and goals are inputs)."""
+    reused for every scene (sizes, poses and goals are inputs). ``striker``: the low-level policy
+    that proposes the first strikes where ``config.proposer`` is "striker" (one that ranks its
+    strikes, ``policies.QPolicy``)."""
 
-    def __init__(self, config: LookaheadConfig = LookaheadConfig(), evaluation: EvaluationConfig = EvaluationConfig()):
+    def __init__(
+        self,
+        config: LookaheadConfig = LookaheadConfig(),
+        evaluation: EvaluationConfig = EvaluationConfig(),
+        striker: Policy | None = None,
+    ):
         config.validate()
+        if config.proposer == "striker" and getattr(striker, "ranked_actions", None) is None:
+            raise ValueError("the lookahead's proposer 'striker' needs a low-level striker that ranks its strikes")
         self.config = config
         self.evaluation = evaluation
+        self.striker = striker
         self.env_config = EnvConfig(
             task=GLOBAL,
             goal_threshold=evaluation.goal_threshold,
@@ -130,11 +154,12 @@ class Lookahead:
         self._scores = jax.jit(self._sequence_scores)
 
     def __getstate__(self) -> dict:
-        # For worker processes: the settings travel, the task and the jitted rollout are rebuilt.
-        return {"config": self.config, "evaluation": self.evaluation}
+        # For worker processes: the settings and the striker travel, the task and the jitted rollout
+        # are rebuilt.
+        return {"config": self.config, "evaluation": self.evaluation, "striker": self.striker}
 
     def __setstate__(self, state: dict) -> None:
-        self.__init__(state["config"], state["evaluation"])
+        self.__init__(state["config"], state["evaluation"], state["striker"])
 
     # ------------------------------------------------------------------------------ rollout
     def _sequence_scores(self, sequences, params, target, obstacles, goal, guide, lengths):
@@ -180,16 +205,28 @@ class Lookahead:
         return jnp.mean(scores, 0), jnp.mean(disturbance, 0), jnp.mean(first_xy, 0)
 
     # ----------------------------------------------------------------------------- decision
-    def first_strikes(self, target, guide, lengths) -> np.ndarray:
-        """The ``candidates`` first strikes [C]: all of them, or those whose push direction lies
-        closest to the direction from the target to the guide one strike's push ahead of it."""
+    def first_strikes(self, target, goal_yaw: float, guide, lengths) -> np.ndarray:
+        """The ``candidates`` first strikes [C] from the target pose [3] along ``guide`` (the
+        scene's goal yaw ``goal_yaw``): all of them, or those the proposer gives (module docstring)."""
         if self.config.candidates == NUM_ACTIONS:
             return np.arange(NUM_ACTIONS, dtype=np.int32)
         cost = np.asarray(_guide_cost_to_go(jnp.asarray(target[:2], jnp.float32), jnp.asarray(guide, jnp.float32),
                                             jnp.asarray(lengths, jnp.float32)))
         arc = np.concatenate([[0.0], np.cumsum(lengths)])  # arc length at each guide point
-        ahead = np.clip(arc[-1] - float(cost) + self.env_config.strike.push_length, 0.0, arc[-1])
-        point = np.array([np.interp(ahead, arc, guide[:, 0]), np.interp(ahead, arc, guide[:, 1])])
+        covered = arc[-1] - float(cost)
+
+        def along(ahead):
+            at = np.clip(covered + ahead, 0.0, arc[-1])
+            return np.array([np.interp(at, arc, guide[:, 0]), np.interp(at, arc, guide[:, 1])])
+
+        if self.config.proposer == "striker":
+            aim = along(self.evaluation.reach_threshold(final=False) + self.evaluation.planner_step)
+            goal = np.array([aim[0], aim[1], goal_yaw], np.float32)
+            # The low-level task observes neither obstacles nor sizes.
+            obs = observe(LOWLEVEL, False, np.asarray(target, np.float32), None, goal, None, None, None)
+            ranked = self.striker.ranked_actions(np.asarray(obs))
+            return np.asarray(ranked[: self.config.candidates], np.int32)
+        point = along(self.env_config.strike.push_length)
         heading = np.arctan2(*(point - target[:2])[::-1])
         angles = 2 * np.pi * np.arange(NUM_ACTIONS) / NUM_ACTIONS
         gap = np.abs((angles - heading + np.pi) % (2 * np.pi) - np.pi)
@@ -264,7 +301,7 @@ class Lookahead:
         along ``guide`` (:meth:`guide`)."""
         began = time.perf_counter()
         lengths = np.linalg.norm(np.diff(guide, axis=0), axis=1)
-        sequences = self.sequences(self.first_strikes(target, guide, lengths))
+        sequences = self.sequences(self.first_strikes(target, scene.goal[2], guide, lengths))
         slots = np.zeros((model_lib.NUM_OBSTACLE_SLOTS, 3), np.float32)
         slots[: len(obstacles)] = obstacles
         scores, disturbance, first_xy = self._scores(
@@ -331,8 +368,10 @@ def _padded_to_slots(params: model_lib.ObjectParams) -> model_lib.ObjectParams:
 
 
 def decision_budget_note(config: LookaheadConfig) -> str:
+    proposed = {"direction": "pushing closest along the A* path", "striker": "the low-level striker's top-ranked"}
+    chosen = "all 16" if config.candidates == NUM_ACTIONS else f"{config.candidates} ({proposed[config.proposer]})"
     return (
-        f"{config.candidates} first strikes: {config.sequences} sequences of {config.depth} "
+        f"{chosen} first strikes: {config.sequences} sequences of {config.depth} "
         f"strike{'s' * (config.depth > 1)} x "
         f"{config.physics_samples} physics sample{'s' * (config.physics_samples > 1)} = "
         f"{config.sequences * config.physics_samples} simulated episodes per decision"

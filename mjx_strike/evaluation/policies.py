@@ -119,8 +119,11 @@ def framework_policies(
 
 def policy_identity(framework: str, checkpoints: dict, scripted: bool, lookahead: Lookahead | None = None) -> str:
     """What a framework's policy is, for telling runs apart: the lookahead planner's settings,
-    "scripted", or the SHA-256 of its checkpoint file."""
+    "scripted", or the SHA-256 of its checkpoint file (the lookahead's too where the low-level
+    striker proposes its strikes)."""
     if framework == "mjx_lookahead":
+        if lookahead.config.proposer == "striker":
+            return f"{lookahead.config!r} striker {policy_identity('astar_lowlevel', checkpoints, scripted)}"
         return repr(lookahead.config)
     if scripted:
         return "scripted"
