@@ -143,16 +143,17 @@ def lookahead_planner(args, config):
     from mjx_strike.evaluation.lookahead import Lookahead, LookaheadConfig
     from mjx_strike.evaluation.policies import load_policy
 
-    striker = None
-    if args.lookahead_proposer == "striker":
-        if args.policy == "scripted":
-            raise ValueError("--lookahead-proposer striker needs the learned striker; --policy scripted has none")
-        striker = load_policy(args.lowlevel_checkpoint, "lowlevel")
     lookahead_config = LookaheadConfig(
         depth=args.lookahead_depth, physics_samples=args.lookahead_samples, candidates=args.lookahead_candidates,
         proposer=args.lookahead_proposer, seed=args.lookahead_seed,
         stalled_disturbance_weight=args.lookahead_stalled_weight, detour_when_stalled=args.lookahead_detour,
     )
+    lookahead_config.validate()
+    striker = None
+    if lookahead_config.proposer == "striker":
+        if args.policy == "scripted":
+            raise ValueError("--lookahead-proposer striker needs the learned striker; --policy scripted has none")
+        striker = load_policy(args.lowlevel_checkpoint, "lowlevel")
     return Lookahead(lookahead_config, config, striker)
 
 

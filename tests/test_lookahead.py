@@ -136,8 +136,11 @@ def test_a_stalled_decision_relaxes_the_obstacle_penalties():
 @pytest.mark.parametrize("flags, message", [
     (["--lookahead-samples", "0"], "physics_samples must be >= 1"),
     (["--lookahead-stalled-weight", "1.5"], "stalled_disturbance_weight must be in [0, 1]"),
-    (["--lookahead-proposer", "striker", "--policy", "scripted"], "--policy scripted has none"),
-    (["--lookahead-proposer", "striker", "--lowlevel-checkpoint", "missing.msgpack"], "--lowlevel-checkpoint"),
+    (["--lookahead-proposer", "striker"], "set the candidates (--lookahead-candidates) below 16"),
+    (["--lookahead-proposer", "striker", "--lookahead-candidates", "4", "--policy", "scripted"],
+     "--policy scripted has none"),
+    (["--lookahead-proposer", "striker", "--lookahead-candidates", "4", "--lowlevel-checkpoint", "missing.msgpack"],
+     "--lowlevel-checkpoint"),
 ])
 def test_evaluate_rejects_impossible_lookahead_settings(capsys, flags, message):
     assert evaluate_cli.main(["--scenes", "1", "--frameworks", "mjx_lookahead", *flags,

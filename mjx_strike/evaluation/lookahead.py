@@ -93,6 +93,11 @@ class LookaheadConfig:
             raise ValueError(
                 f"lookahead proposer must be one of {', '.join(LOOKAHEAD_PROPOSERS)}, got {self.proposer!r}"
             )
+        if self.proposer == "striker" and self.candidates == NUM_ACTIONS:
+            raise ValueError(
+                f"lookahead proposer 'striker' chooses fewer than all {NUM_ACTIONS} first strikes: "
+                f"set the candidates (--lookahead-candidates) below {NUM_ACTIONS}"
+            )
         if not 0.0 <= self.stalled_disturbance_weight <= 1.0:
             raise ValueError(
                 f"lookahead stalled_disturbance_weight must be in [0, 1], got {self.stalled_disturbance_weight}"
