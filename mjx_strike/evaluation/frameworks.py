@@ -11,7 +11,8 @@ FRAMEWORKS = ("astar_lowlevel", "global_rl", "mjx_lookahead")
 DEFAULT_FRAMEWORKS = ("astar_lowlevel", "global_rl")
 FRAMEWORK_LABELS = {"astar_lowlevel": "A* + low-level RL", "global_rl": "Global RL", "mjx_lookahead": "MJX lookahead"}
 # What each learned framework's policy is: the agent whose checkpoint it loads. The lookahead
-# planner (``evaluation.lookahead``) loads none of its own; its proposer (who picks the first
-# strikes it simulates, when fewer than all) may be the low-level striker.
+# planner (``evaluation.lookahead``) loads none of its own.
 FRAMEWORK_AGENTS = {"astar_lowlevel": LOWLEVEL, "global_rl": GLOBAL}
+# Who picks the lookahead's first strikes when it simulates fewer than all: a rule on their push
+# direction, or the low-level striker (the A* framework's checkpoint).
 LOOKAHEAD_PROPOSERS = ("direction", "striker")
