@@ -178,12 +178,12 @@ def prepare(args, video_backend, tried):
             planner = lookahead_planner(args, config)
         chosen, notes = policies.framework_policies(args.frameworks, checkpoints, args.policy == "scripted", planner)
     except CheckpointError as error:
-        needed = [f for f in FRAMEWORKS if f in args.frameworks and f in checkpoints]
-        if planner is None and "mjx_lookahead" in args.frameworks:
-            needed = ["astar_lowlevel"]  # the lookahead's proposer, the striker, did not load
-        missing = [flags[f] for f in needed if not Path(checkpoints[f]).is_file()]
-        hint = "".join(f" (train one with train.py or pass {flag}; --policy scripted runs A* without one)"
-                       for flag in missing[:1])
+        proposer_failed = planner is None and "mjx_lookahead" in args.frameworks  # the striker did not load
+        needed = ["astar_lowlevel"] if proposer_failed else [f for f in FRAMEWORKS if f in args.frameworks]
+        missing = [flags[f] for f in needed if f in checkpoints and not Path(checkpoints[f]).is_file()]
+        # --policy scripted has no striker to propose the lookahead's strikes.
+        fallback = "" if proposer_failed else "; --policy scripted runs A* without one"
+        hint = "".join(f" (train one with train.py or pass {flag}{fallback})" for flag in missing[:1])
         raise ValueError(f"checkpoint {error}{hint}") from error
     if args.viewer is not None and args.viewer not in [scene.name for scene in scenes]:
         raise ValueError(f"--viewer: no scene named {args.viewer!r} (scenes: {', '.join(s.name for s in scenes)})")

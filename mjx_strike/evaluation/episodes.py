@@ -261,8 +261,8 @@ def run_lookahead(
         predictions=len(errors),
         predictions_within_1cm=int(np.sum(np.asarray(errors) <= PREDICTION_TOLERANCE)),
         stalled_strikes=stalled,
-        # 1 where a stalled decision switched the guide to the detour (lookahead module docstring); a
-        # number beside the strike (None without a detour), so that summaries average it.
+        # 1 where a stalled decision switched the guide to the detour (lookahead module docstring): a
+        # number, which summaries average, beside the strike it happened at (None without a detour).
         detoured=int(detoured_at is not None),
         detoured_at_strike=detoured_at,
         planned_path=np.round(guide, 5).tolist(),
