@@ -54,15 +54,15 @@ def global_on_shipped_scenes():
     return on_shipped_scenes("global_rl", GLOBAL, "global")
 
 
-# Bounds on the global agent's replica means, measured at 100 % success, 16.7 % collision-free
-# success [5, 45] and Average APD 176.8e-3 to 180.0e-3 (README, Table I, on two CPUs). Its
-# collision-free successes come a whole scene at a time (s02 and s09, 8 of 8 replicas each; 0 of
-# 8 elsewhere), so the margin is one scene: 1/12 of collision-free success, and success may lose
-# a scene's worth of chaotic failures too. The APD bound is the largest scene mean seen (s08,
-# 405.8e-3) spread over one scene's share above the measured mean.
-MIN_GLOBAL_SUCCESS = 11 / 12
-MIN_GLOBAL_COLLISION_FREE = 1 / 12
-MAX_GLOBAL_AVERAGE_APD = 0.180 + 0.406 / 12
+# Bounds on the global agent's replica means, measured at 99.0 % success (s03 7 of 8), 75.0 %
+# collision-free success [51, 90] and Average APD 7.25e-3 [0.9, 13.6] (README, Table I). Seven
+# scenes are collision-free in every replica and s12 in none; s01, s03, s05 and s07 are mixed,
+# and their binomial spread is 2.3 episodes (sd), so the margin is 8 of the 96 episodes (3.4 sd).
+# Success may lose four chaotic failures more. The APD bound is the global agent's target
+# (README), room for 21 more episodes like the worst replica seen (APD 57.9e-3, s05).
+MIN_GLOBAL_SUCCESS = 0.94
+MIN_GLOBAL_COLLISION_FREE = 0.75 - 8 / 96
+MAX_GLOBAL_AVERAGE_APD = 20e-3
 
 
 def test_the_shipped_global_agent_solves_the_shipped_scenes(global_on_shipped_scenes):

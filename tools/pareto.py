@@ -104,7 +104,7 @@ def _error_bars(value: float, interval: tuple[float, float], scale: float) -> li
 
 def draw(path: Path, points: list[dict], targets: dict) -> None:
     front = pareto_front(points)
-    figure, axes = plt.subplots(1, 2, figsize=(11, 4.5), sharex=True)
+    figure, axes = plt.subplots(1, 2, figsize=(11, 5), sharex=True)
     panels = (("success", "success %"), ("collision_free", "collision-free success %"))
     for ax, (key, title) in zip(axes, panels):
         for index, point in enumerate(points):
@@ -130,13 +130,15 @@ def draw(path: Path, points: list[dict], targets: dict) -> None:
         ax.set_ylabel(title)
         ax.set_ylim(-2, 102)
         ax.grid(alpha=0.3)
-    # In the collision-free panel, whose points sit low and to the right, the legend hides none.
-    axes[1].legend(*axes[0].get_legend_handles_labels(), loc="center left", fontsize=8)
+    # Below both panels, where no point can sit under it.
+    handles, labels = axes[0].get_legend_handles_labels()
+    figure.legend(handles, labels, loc="lower center", ncol=min(3, len(labels)), fontsize=8)
+    rows = -(-len(labels) // 3)
     first = points[0]
     figure.suptitle(f"Global RL over the settings tried, {len(first['scenes'])} scenes x {first['replicas']} replicas "
                     f"each, 95 % intervals\nfilled: on the Pareto front of success and APD; dashed: the targets",
                     fontsize=10)
-    figure.tight_layout()
+    figure.tight_layout(rect=(0, 0.05 * rows + 0.02, 1, 1))
     with atomic_path(path) as temporary:
         figure.savefig(temporary, format="png", dpi=110)
     plt.close(figure)

@@ -179,7 +179,11 @@ def default_config(agent: str) -> TrainConfig:
 
     The paper gives the discount (0.9), tau (0.005) and the global agent's budget (183,000
     strikes); the rest was chosen for 2048 environments on one GPU, where the gradient steps per
-    iteration trade learning per strike against strikes per second.
+    iteration trade learning per strike against strikes per second. The global agent trains on
+    evaluation-like layouts (90 % with the straight path blocked) at 1000 per metre of obstacle
+    displacement (a 10 cm shove then costs the +100 goal reward) for 900,000 strikes:
+    at the earlier 100 per metre on uniform layouts, shoving the obstacles aside paid, and the
+    shipped agent's snapshot came after 491,520 strikes (README, Results).
     """
     if agent == "lowlevel":
         return TrainConfig(
@@ -191,8 +195,10 @@ def default_config(agent: str) -> TrainConfig:
     if agent == "global":
         return TrainConfig(
             agent=agent,
-            total_strikes=PAPER_BUDGET_STRIKES["global"],
+            total_strikes=900_000,
             gradient_steps=16,
+            collision_penalty=1000.0,
+            blocked_fraction=0.9,
             select_metric="eval_collision_free_success",
             dqn=dqn.DQNConfig(epsilon_decay_steps=90_000),
         )
