@@ -346,15 +346,20 @@ def test_cli_refuses_impossible_settings_and_writes_nothing(cli, tmp_path, capsy
 
 def test_cli_trains_is_interrupted_and_resumes(cli, trainer, trained, tmp_path, monkeypatch, capsys, sigterm_guard):
     out = tmp_path / "run"
-    plot = training_log.plot_learning_curve
 
-    def interrupt_after_first_chunk(*args, **kwargs):
-        plot(*args, **kwargs)
-        # What `kill` or a batch scheduler sends: the command stops as on Ctrl-C.
-        os.kill(os.getpid(), signal.SIGTERM)
-        time.sleep(5)
+    save_checkpoint = ckpt.save_checkpoint
+    signalled = []
 
-    monkeypatch.setattr(training_log, "plot_learning_curve", interrupt_after_first_chunk)
+    def interrupt_while_checkpointing_the_first_chunk(*args, **kwargs):
+        save_checkpoint(*args, **kwargs)
+        if not signalled:
+            signalled.append(True)
+            # What `kill` or a batch scheduler sends: the command stops as on Ctrl-C, here before
+            # the chunk's curve is drawn; its record must be kept all the same.
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(5)
+
+    monkeypatch.setattr(ckpt, "save_checkpoint", interrupt_while_checkpointing_the_first_chunk)
     assert cli.main([*TINY_FLAGS, "--out", str(out), "--keep-snapshots"]) == 130
     monkeypatch.undo()
     assert "interrupted: checkpoint of 12 strikes" in capsys.readouterr().err
@@ -376,9 +381,10 @@ def test_cli_trains_is_interrupted_and_resumes(cli, trainer, trained, tmp_path, 
     assert "trained with seed 0, not --seed 5" in capsys.readouterr().err
     assert snapshot(out) == before
 
-    # A record torn by a kill mid-write is dropped, and the next one is not lost with it.
+    # A record torn by a kill mid-write (earlier versions appended) is dropped, and so is a record
+    # written but interrupted before its chunk's checkpoint: that chunk runs again.
     with open(out / "metrics.jsonl", "a") as metrics_file:
-        metrics_file.write('{"chunk": 2, "str')
+        metrics_file.write('{"chunk": 2, "strikes": 24, "wall_s": -1.0}\n{"chunk": 3, "str')
 
     # Resuming takes the settings from the checkpoint and ends where an uninterrupted run ends.
     assert cli.main(["--out", str(out), "--resume", "--no-progress", "--keep-snapshots"]) == 0
@@ -579,7 +585,7 @@ def test_cli_stops_a_diverging_run_and_keeps_the_last_finite_checkpoint(cli, tra
     huge = state.replace(learner=state.learner.replace(params=jax.tree.map(lambda p: p * 1e30, state.learner.params)))
     path = out / "checkpoint"
     ckpt.save_checkpoint(path, 1, "lowlevel", TINY.to_dict(), checkpoint_tree(huge), {"seed": 0})
-    training_log.append_record(out / "metrics.jsonl", {"chunk": 1, "strikes": 12})
+    training_log.write_records(out / "metrics.jsonl", [{"chunk": 1, "strikes": 12}])
     before = snapshot(out)
     assert cli.main(["--out", str(out), "--resume", "--no-progress"]) == 2
     line = error_line(capsys)

@@ -381,12 +381,14 @@ def run_training(
     def wall() -> float:
         return wall_offset + time.perf_counter() - process_start
 
-    records = training_log.read_records(paths["metrics"]) if resumed else []
+    strikes_done = resumed.step * config.strikes_per_chunk if resumed else 0
+    # A chunk's record is written before its checkpoint, so a record beyond the checkpoint is one
+    # that an interrupt cut off from it: dropped here, and its chunk runs again.
+    records = [r for r in training_log.read_records(paths["metrics"]) if r["strikes"] <= strikes_done] if resumed else []
     log(
         f"{agent} agent on {config.devices} x {jax.devices()[0].device_kind}: {config.num_envs} environments, "
         f"{config.strikes_per_chunk} strikes per chunk, up to {config.total_strikes} strikes -> {paths['out']}"
     )
-    strikes_done = resumed.step * config.strikes_per_chunk if resumed else 0
     for note in (strike_budget_note(config), cpu_time_note(config, strikes_done)):
         if note:
             log(note)
@@ -492,10 +494,10 @@ def run_training(
                 checkpoint_lib.save_policy(
                     paths["policy"], agent, policy_variables(state), config.to_dict(), policy_metadata
                 )
+            records.append(record)
+            training_log.write_records(paths["metrics"], records)
             state = new_state
             save(state)
-            training_log.append_record(paths["metrics"], record)
-            records.append(record)
             training_log.plot_learning_curve(records, paths["curve"], agent, PAPER_BUDGET_STRIKES[agent])
             if progress_fn is not None:
                 progress_fn(record["strikes"], record)

@@ -29,19 +29,15 @@ def json_number(value):
     return value if math.isfinite(value) else None
 
 
-def append_record(path, record: dict) -> None:
-    """Append one record, rewriting the file atomically; after a torn last line (see
-    ``read_records``) on a new line of its own."""
-    path = Path(path)
-    before = path.read_bytes() if path.is_file() else b""
-    torn = bool(before) and not before.endswith(b"\n")
-    with atomic_path(path) as temporary:
-        temporary.write_bytes(before + (b"\n" if torn else b"") + (json.dumps(record) + "\n").encode())
+def write_records(path, records: list[dict]) -> None:
+    """Write the run's records, rewriting the file atomically."""
+    with atomic_path(Path(path)) as temporary:
+        temporary.write_text("".join(json.dumps(record) + "\n" for record in records))
 
 
 def read_records(path) -> list[dict]:
     """The records of a metrics file (none when it does not exist); a torn line, left by a run
-    killed mid-write by an earlier version (``append_record`` goes on below it), is skipped."""
+    of an earlier version killed mid-write, is skipped."""
     path = Path(path)
     if not path.is_file():
         return []
