@@ -384,7 +384,9 @@ def run_training(
     strikes_done = resumed.step * config.strikes_per_chunk if resumed else 0
     # A chunk's record is written before its checkpoint, so a record beyond the checkpoint is one
     # that an interrupt cut off from it: dropped here, and its chunk runs again.
-    records = [r for r in training_log.read_records(paths["metrics"]) if r["strikes"] <= strikes_done] if resumed else []
+    records = []
+    if resumed:
+        records = [r for r in training_log.read_records(paths["metrics"]) if r["strikes"] <= strikes_done]
     log(
         f"{agent} agent on {config.devices} x {jax.devices()[0].device_kind}: {config.num_envs} environments, "
         f"{config.strikes_per_chunk} strikes per chunk, up to {config.total_strikes} strikes -> {paths['out']}"
