@@ -15,6 +15,8 @@ from mjx_strike.scene.io import load_scenes
 ROOT = Path(__file__).resolve().parent.parent
 LOWLEVEL = ROOT / "checkpoints" / "lowlevel.msgpack"
 GLOBAL = ROOT / "checkpoints" / "global.msgpack"
+PAPER_BUDGET = ROOT / "checkpoints" / "lowlevel_paper_budget.msgpack"
+PAPER_BUDGET_EARLIER = ROOT / "checkpoints" / "lowlevel_paper_budget_earlier.msgpack"
 
 
 def on_shipped_scenes(framework: str, path: Path, agent: str) -> dict:
@@ -75,7 +77,10 @@ def test_the_shipped_global_agent_solves_the_shipped_scenes(global_on_shipped_sc
     assert summary["avg_apd"] <= MAX_GLOBAL_AVERAGE_APD, per_scene
 
 
-@pytest.mark.parametrize("path, agent", [(LOWLEVEL, "lowlevel"), (GLOBAL, "global")])
+@pytest.mark.parametrize(
+    "path, agent",
+    [(LOWLEVEL, "lowlevel"), (PAPER_BUDGET, "lowlevel"), (PAPER_BUDGET_EARLIER, "lowlevel"), (GLOBAL, "global")],
+)
 def test_shipped_checkpoints_fit_their_networks(path, agent):
     # Loading checks every parameter's shape against the agent's network; then it must act.
     policy = load_policy(path, agent)
