@@ -16,6 +16,7 @@ from PIL import Image
 
 from mjx_strike import evaluate as evaluate_cli
 from mjx_strike import evaluation
+from mjx_strike.evaluation import runner
 from mjx_strike.scene.io import load_scenes
 from mjx_strike.sim import gl_backend
 
@@ -108,6 +109,13 @@ def test_worker_processes_give_the_results_of_one(two_scene_runs):
     assert two["processes"] == 2 and one["processes"] == 1
     one["command"] = two["command"] = ""
     assert without_timings(one) == without_timings(two)
+
+
+def test_worker_processes_do_not_take_a_gpus_memory_up_front(monkeypatch):
+    # XLA's default on a GPU: every process takes most of the card at its first JAX call.
+    monkeypatch.delenv("XLA_PYTHON_CLIENT_PREALLOCATE", raising=False)
+    with runner.worker_pool(1, {}, evaluation.EvaluationConfig()) as pool:
+        assert pool.submit(os.getenv, "XLA_PYTHON_CLIENT_PREALLOCATE").result() == "false"
 
 
 def test_scripted_run_skips_global_rl_with_a_note(tmp_path, capsys):

@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import multiprocessing
+import os
 import signal
 import time
 from collections.abc import Callable, Sequence
@@ -167,11 +168,18 @@ def evaluate(
     return _results(scenes, policies, records, config, replicas, processes, began, partial=False)
 
 
+def worker_pool(processes: int, policies: dict[str, Policy], config: EvaluationConfig) -> ProcessPoolExecutor:
+    """The worker processes of :func:`evaluate`, spawned: JAX's threads do not survive a fork."""
+    # On a GPU each spawned worker would take most of the card's memory at its first JAX call
+    # (XLA's default), starving the others and any training beside them; the workers' networks
+    # are small, so they take what they use (a value set by the user is kept).
+    os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
+    context = multiprocessing.get_context("spawn")
+    return ProcessPoolExecutor(processes, context, initializer=_start_worker, initargs=(policies, config))
+
+
 def _run_in_workers(tasks, indices, policies, config, processes, finish) -> None:
-    context = multiprocessing.get_context("spawn")  # JAX's threads do not survive a fork
-    with ProcessPoolExecutor(
-        processes, context, initializer=_start_worker, initargs=(policies, config)
-    ) as pool:
+    with worker_pool(processes, policies, config) as pool:
         futures = {pool.submit(_run_task_in_worker, tasks[i]): i for i in indices}
         try:
             for future in as_completed(futures):
