@@ -561,19 +561,19 @@ def test_a_strike_total_rounded_up_more_than_twofold_is_noted():
 
 
 def test_a_cpu_run_of_hours_is_announced_with_its_estimate():
-    from mjx_strike.agent.config import default_config
+    from mjx_strike.agent.config import PAPER_BUDGET_STRIKES, default_config
 
     assert jax.devices()[0].platform == "cpu"
-    note = driver.cpu_time_note(default_config("global"))
+    paper_budget = dataclasses.replace(default_config("global"), total_strikes=PAPER_BUDGET_STRIKES["global"])
+    note = driver.cpu_time_note(paper_budget)
     # 90 iterations of 2,304 environments and 16 gradient steps at the 2-core CPU's rates.
     assert note is not None and "about 8 h 32 min on 2 cores" in note
     quick_start = dataclasses.replace(default_config("lowlevel"), num_envs=32, total_strikes=5350, gradient_steps=16)
     assert driver.cpu_time_note(quick_start) is None
     assert driver.cpu_seconds_estimate(quick_start) == pytest.approx(244.2, abs=0.1)
-    # A resumed run counts only the chunks left.
-    config = default_config("global")
-    assert driver.cpu_seconds_estimate(config, 3 * config.strikes_per_chunk) == pytest.approx(
-        driver.cpu_seconds_estimate(config) / 2
+    # A resumed run counts only the chunks left: 3 of the 6.
+    assert driver.cpu_seconds_estimate(paper_budget, 3 * paper_budget.strikes_per_chunk) == pytest.approx(
+        driver.cpu_seconds_estimate(paper_budget) / 2
     )
 
 
