@@ -132,8 +132,9 @@ def draw(path: Path, points: list[dict], targets: dict) -> None:
         ax.grid(alpha=0.3)
     # Below both panels, where no point can sit under it.
     handles, labels = axes[0].get_legend_handles_labels()
-    figure.legend(handles, labels, loc="lower center", ncol=min(3, len(labels)), fontsize=8)
-    rows = -(-len(labels) // 3)
+    columns = min(3, len(labels))
+    figure.legend(handles, labels, loc="lower center", ncol=columns, fontsize=8)
+    rows = -(-len(labels) // columns)
     first = points[0]
     figure.suptitle(f"Global RL over the settings tried, {len(first['scenes'])} scenes x {first['replicas']} replicas "
                     f"each, 95 % intervals\nfilled: on the Pareto front of success and APD; dashed: the targets",
