@@ -24,10 +24,10 @@ import time
 
 import jax
 
-from mjx_strike import EnvConfig, StrikeEnv, random_policy, rollout
+from mjx_strike import EnvConfig, StrikeEnv, random_policy, rollout, xla_setup
 from mjx_strike.envs.wrappers import vmap_with_axes
 from mjx_strike.files import atomic_path, check_writable
-from mjx_strike.sim.mjx_backend import IMPLS, check_impl, data_batch_axes, mjx
+from mjx_strike.sim.mjx_backend import IMPLS, WARP_GRAPH_MODES, check_impl, data_batch_axes, mjx
 
 jax.config.update("jax_default_matmul_precision", "highest")
 
@@ -45,10 +45,11 @@ def time_call(fn, *args, repeats=3):
     return best
 
 
-def bench_one(impl, case, num_envs, strikes):
+def bench_one(impl, case, num_envs, strikes, warp_graph_mode=None):
     robot = "arm" if case.startswith("arm-") else "tip"
     task = case.removeprefix("arm-").removesuffix("-nomap")
-    env = StrikeEnv(EnvConfig(task=task, render_heightmap=case == "global", impl=impl, robot=robot))
+    graph = {} if warp_graph_mode is None else {"warp_graph_mode": warp_graph_mode}
+    env = StrikeEnv(EnvConfig(task=task, render_heightmap=case == "global", impl=impl, robot=robot, **graph))
     policy = random_policy(env.num_actions)
     keys = jax.random.split(jax.random.PRNGKey(0), num_envs)
     state = jax.jit(env.reset)(keys)
@@ -84,23 +85,25 @@ def bench_one(impl, case, num_envs, strikes):
     def strike_motion(params, data, ctrls):
         model = env.model_for(params)
         body = lambda d, c: (mjx.step(model, d.replace(ctrl=c)), None)
-        return jax.lax.scan(body, data, ctrls)[0].qpos
+        return jax.lax.scan(body, data, ctrls)[0]
 
     def at_rest(params, data):
         model = env.model_for(params)
         body = lambda d, _: (mjx.step(model, d), None)
         return jax.lax.scan(body, data, None, length=substeps)[0].qpos
 
-    raw_strike = jax.jit(vmap_with_axes(strike_motion, (0, data_axes, 0), 0))
+    raw_strike = jax.jit(vmap_with_axes(strike_motion, (0, data_axes, 0), data_axes))
     raw_rest = jax.jit(vmap_with_axes(at_rest, (0, data_axes), 0))
     start = time.perf_counter()
     raw_strike = raw_strike.lower(state.params, start_data, ctrls).compile()
     raw_compile_s = time.perf_counter() - start
     raw_rest = raw_rest.lower(state.params, state.data).compile()
     raw_per_s = num_envs * env.substeps_per_strike / time_call(raw_strike, state.params, start_data, ctrls)
+    struck = raw_strike(state.params, start_data, ctrls)
     rest_per_s = num_envs * substeps / time_call(raw_rest, state.params, state.data)
     return {
         "impl": impl,
+        "warp_graph_mode": env.config.warp_graph_mode if impl == "warp" else None,
         "case": case,
         "task": task,
         "robot": robot,
@@ -118,7 +121,21 @@ def bench_one(impl, case, num_envs, strikes):
         "raw_at_rest_physics_steps_per_s": rest_per_s,
         "ratio_to_raw_at_rest": physics_per_s / rest_per_s,
         "ms_per_batched_physics_step": 1e3 * seconds / (strikes * env.substeps_per_strike),
+        # What the solver faced at the end of the raw strike motion, per environment (MJX-JAX
+        # does not count its solver's iterations).
+        "active_contacts_per_env": active_contacts(struck, num_envs),
+        "solver_iterations_per_env": (
+            float(jax.numpy.mean(struck._impl.solver_niter)) if impl == "warp" else None
+        ),
     }
+
+
+def active_contacts(data, num_envs) -> float:
+    """Mean contacts in effect per environment: MuJoCo Warp counts the contacts it generated;
+    MJX-JAX holds every candidate contact, in effect where its distance is below zero."""
+    if data.impl == mjx.Impl.WARP:
+        return float(jax.numpy.sum(data._impl.nacon)) / num_envs
+    return float(jax.numpy.sum(data._impl.contact.dist < 0)) / num_envs
 
 
 def package_versions() -> dict:
@@ -131,12 +148,18 @@ def package_versions() -> dict:
     return versions
 
 
+def implementation(row) -> str:
+    mode = row.get("warp_graph_mode")
+    return row["impl"] if mode is None else f"{row['impl']}/{mode}"
+
+
 def format_table(results) -> str:
     lines = [
-        f"{'impl':5s} {'case':13s} {'envs':>6s} {'compile s':>9s} {'strikes/s':>10s} {'phys/s':>11s} "
-        f"{'raw/s':>11s} {'ratio':>5s} {'rest/s':>11s} {'ms/step':>7s} {'vs jax':>6s}"
+        f"{'impl':12s} {'case':13s} {'envs':>6s} {'compile s':>9s} {'strikes/s':>10s} {'phys/s':>11s} "
+        f"{'raw/s':>11s} {'ratio':>5s} {'rest/s':>11s} {'ms/step':>7s} {'contacts':>8s} {'iters':>5s} {'vs jax':>6s}"
     ]
     jax_rate = {(r["case"], r["num_envs"]): r["strikes_per_s"] for r in results if r["impl"] == "jax"}
+
     def shown(value, spec, width):
         return f"{'-':>{width}}" if value is None else f"{value:{width}{spec}}"
 
@@ -144,10 +167,12 @@ def format_table(results) -> str:
         base = jax_rate.get((r["case"], r["num_envs"]))
         speedup = f"{r['strikes_per_s'] / base:5.1f}x" if base and r["impl"] != "jax" else "     -"
         lines.append(
-            f"{r['impl']:5s} {r['case']:13s} {r['num_envs']:6d} {r['compile_s']:9.1f} {r['strikes_per_s']:10.0f} "
+            f"{implementation(r):12s} {r['case']:13s} {r['num_envs']:6d} {r['compile_s']:9.1f} "
+            f"{r['strikes_per_s']:10.0f} "
             f"{r['physics_steps_per_s']:11.0f} {shown(r['raw_physics_steps_per_s'], '.0f', 11)} "
             f"{shown(r['ratio_to_raw'], '.2f', 5)} {shown(r['raw_at_rest_physics_steps_per_s'], '.0f', 11)} "
-            f"{r['ms_per_batched_physics_step']:7.2f} {speedup}"
+            f"{r['ms_per_batched_physics_step']:7.2f} {shown(r.get('active_contacts_per_env'), '.1f', 8)} "
+            f"{shown(r.get('solver_iterations_per_env'), '.1f', 5)} {speedup}"
         )
     return "\n".join(lines)
 
@@ -155,6 +180,10 @@ def format_table(results) -> str:
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--impl", nargs="+", default=["jax"], choices=IMPLS, help="MJX implementations to time")
+    parser.add_argument(
+        "--warp-graph-modes", nargs="+", default=["staged"], choices=WARP_GRAPH_MODES,
+        help="with warp: the CUDA graph modes to time, each as its own rows",
+    )
     parser.add_argument("--num-envs", type=int, nargs="+", default=[2048, 8192, 32768])
     parser.add_argument("--strikes", type=int, default=4, help="strikes per timed rollout")
     parser.add_argument("--cases", nargs="+", default=list(CASES), choices=CASES)
@@ -173,6 +202,8 @@ def main(argv=None):
     except (ValueError, OSError) as error:
         print(f"bench.py: error: {error}", file=sys.stderr)
         return EXIT_USAGE
+    if "warp" in args.impl:
+        xla_setup.allocate_gpu_memory_on_demand()
     device = jax.devices()[0]
     header = {
         "command": "python benchmarks/bench.py " + " ".join(sys.argv[1:] if argv is None else argv),
@@ -182,10 +213,11 @@ def main(argv=None):
         "versions": package_versions(),
     }
     results = []
-    for impl in args.impl:
+    runs = [(impl, mode) for impl in args.impl for mode in (args.warp_graph_modes if impl == "warp" else [None])]
+    for impl, mode in runs:
         for case in args.cases:
             for n in args.num_envs:
-                row = bench_one(impl, case, n, args.strikes)
+                row = bench_one(impl, case, n, args.strikes, mode)
                 row["device"] = device.device_kind
                 results.append(row)
                 print(json.dumps(row), flush=True)

@@ -44,6 +44,7 @@ from pathlib import Path
 
 import jax
 
+from mjx_strike import xla_setup
 from mjx_strike.agent import driver
 from mjx_strike.agent.config import SETTINGS, default_config, setting
 from mjx_strike.agent.networks import AGENTS
@@ -166,6 +167,17 @@ def progress_reporter(plan: driver.RunPlan, no_progress: bool, tensorboard=None)
     return report, close
 
 
+def steps_warp(impl_flag: str | None, out: Path, resume: bool) -> bool:
+    """Whether the run will step MuJoCo Warp: --impl warp, or a resumed run's own config (read
+    before JAX starts, which a checkpoint read would do)."""
+    if impl_flag is not None or not resume:
+        return impl_flag == "warp"
+    try:
+        return json.loads((out / driver.OUTPUT_NAMES["config"]).read_text()).get("impl") == "warp"
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
 def main(argv=None) -> int:
     started_at = time.perf_counter()
     try:
@@ -176,6 +188,8 @@ def main(argv=None) -> int:
     jax.config.update("jax_default_matmul_precision", "highest")
     settings = {field: getattr(args, flag[2:].replace("-", "_")) for flag, field, _, _ in SETTINGS}
     out = Path(args.out) if args.out else Path("runs") / (args.agent or "lowlevel")
+    if steps_warp(settings["impl"], out, args.resume):
+        xla_setup.allocate_gpu_memory_on_demand()
     with contextlib.ExitStack() as run_scope:
         run_scope.enter_context(sigterm_as_interrupt())
         try:

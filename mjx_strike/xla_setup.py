@@ -35,6 +35,25 @@ def apply_flags(environ=os.environ) -> None:
         )
 
 
+def allocate_gpu_memory_on_demand(environ=os.environ, *, this_process: bool = True) -> None:
+    """Have XLA take GPU memory as it needs it rather than most of the card at its first
+    computation (its default), unless the user chose: for processes that share a GPU (evaluation
+    workers beside a training run) and for MuJoCo Warp, which allocates outside XLA's pool (with
+    XLA's default, Warp ran out of memory at 32,768 global environments on an H200). Call it before
+    the first JAX computation; it warns if that has run, unless only processes started later
+    need it (``this_process=False``)."""
+    if "XLA_PYTHON_CLIENT_PREALLOCATE" in environ:
+        return
+    environ["XLA_PYTHON_CLIENT_PREALLOCATE"] = "false"
+    if this_process and environ is os.environ and _jax_backends_started():
+        warnings.warn(
+            "XLA_PYTHON_CLIENT_PREALLOCATE=false was set after JAX started its backend, so this process "
+            "keeps XLA's preallocation; set it before starting Python.",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+
+
 def _jax_backends_started() -> bool:
     # Only a JAX already imported can have started; its check is private, so a JAX without it
     # is taken as not started rather than failing the import.

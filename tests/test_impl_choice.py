@@ -41,3 +41,14 @@ def test_bench_with_a_missing_warp_exits_2(no_warp, capsys):
     spec.loader.exec_module(bench)
     assert bench.main(["--impl", "jax", "warp", "--num-envs", "2"]) == 2
     assert 'pip install -e ".[warp]"' in capsys.readouterr().err
+
+
+def test_an_unknown_warp_graph_mode_is_named_by_the_config_and_train(tmp_path, capsys):
+    from mjx_strike import train
+
+    with pytest.raises(ValueError, match="warp_graph_mode must be one of"):
+        EnvConfig(warp_graph_mode="cuda").validate()
+    out = tmp_path / "run"
+    assert train.main(["--warp-graph-mode", "cuda", "--no-progress", "--out", str(out)]) == 2
+    assert "warp_graph_mode must be one of" in capsys.readouterr().err
+    assert not out.exists()

@@ -65,3 +65,23 @@ def test_importing_after_jax_started_warns_and_importing_first_does_not():
         )
         assert result.returncode == 0, result.stderr
         assert (FLAG in result.stderr and "RuntimeWarning" in result.stderr) == warned, result.stderr
+
+
+def test_gpu_memory_on_demand_is_set_once_and_a_users_choice_is_kept():
+    environ = {}
+    xla_setup.allocate_gpu_memory_on_demand(environ)
+    assert environ == {"XLA_PYTHON_CLIENT_PREALLOCATE": "false"}
+    own = {"XLA_PYTHON_CLIENT_PREALLOCATE": "true"}
+    xla_setup.allocate_gpu_memory_on_demand(own)
+    assert own == {"XLA_PYTHON_CLIENT_PREALLOCATE": "true"}
+
+
+def test_train_with_warp_asks_for_gpu_memory_on_demand_before_jax_starts(tmp_path):
+    from mjx_strike import train
+
+    assert train.steps_warp("warp", tmp_path, resume=False)
+    assert not train.steps_warp(None, tmp_path, resume=False)
+    assert not train.steps_warp("jax", tmp_path, resume=True)
+    (tmp_path / "config.json").write_text('{"impl": "warp"}')
+    assert train.steps_warp(None, tmp_path, resume=True)
+    assert not train.steps_warp(None, tmp_path / "missing", resume=True)

@@ -42,7 +42,7 @@ from mjx_strike.envs.wrappers import vmap_with_axes  # noqa: E402
 from mjx_strike.evaluation import metrics  # noqa: E402
 from mjx_strike.evaluation.scene_sets import make_scenes  # noqa: E402
 from mjx_strike.scene.schema import TARGET_SIZE_RANGES, Scene  # noqa: E402
-from mjx_strike.sim.mjx_backend import IMPLS, check_impl, data_batch_axes, mjx  # noqa: E402
+from mjx_strike.sim.mjx_backend import IMPLS, check_impl, data_batch_axes, mjx, put_model  # noqa: E402
 
 EXIT_USAGE = 2
 
@@ -88,7 +88,7 @@ def compare(twin: MujocoStrikeEnv, action: int, impl: str) -> dict | None:
     if motion.status != "executed":
         return None
     controls = jnp.asarray(twin.servo_controls(motion), jnp.float32)
-    model = mjx.put_model(twin.model, impl=impl)
+    model = put_model(twin.model, impl)
     data = mjx.put_data(twin.model, twin.data, impl=impl)
     start_target, _ = twin.object_poses()
     started = time.perf_counter()

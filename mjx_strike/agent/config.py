@@ -58,6 +58,8 @@ class TrainConfig:
     devices: int = 1
     # MJX's physics implementation (EnvConfig.impl).
     impl: str = EnvConfig.impl
+    # How a GPU runs MuJoCo Warp's step as a CUDA graph (EnvConfig.warp_graph_mode).
+    warp_graph_mode: str = EnvConfig.warp_graph_mode
     # What strikes in the training environments (EnvConfig.robot).
     robot: str = EnvConfig.robot
     dqn: dqn.DQNConfig = dqn.DQNConfig()
@@ -82,6 +84,7 @@ class TrainConfig:
             start_margin=self.start_margin,
             render_heightmap=False,
             impl=self.impl,
+            warp_graph_mode=self.warp_graph_mode,
             robot=self.robot,
         )
 
@@ -257,6 +260,12 @@ SETTINGS = (
     ("--epsilon-end", "dqn.epsilon_end", float, "exploration rate after the decay"),
     ("--epsilon-decay-strikes", "dqn.epsilon_decay_steps", int, "training strikes of the linear epsilon decay"),
     ("--impl", "impl", str, "MJX physics implementation: 'jax' (any device) or 'warp' (MuJoCo Warp, optional)"),
+    (
+        "--warp-graph-mode",
+        "warp_graph_mode",
+        str,
+        "with --impl warp on a GPU, how its step runs as a CUDA graph: 'staged', 'staged_ex' or 'warp'",
+    ),
     (
         "--robot",
         "robot",

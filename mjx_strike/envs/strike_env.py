@@ -32,7 +32,7 @@ from mjx_strike.envs.drives import ROBOTS, make_drive
 from mjx_strike.envs.wrappers import AutoReset, Batched
 from mjx_strike.scene.schema import OBSTACLE_SIZE_RANGES, TARGET_SIZE_RANGES
 from mjx_strike.sim import model as model_lib
-from mjx_strike.sim.mjx_backend import IMPLS, check_impl, data_batch_axes, mjx, quiet_line_search
+from mjx_strike.sim.mjx_backend import IMPLS, check_impl, check_warp_graph_mode, data_batch_axes, mjx, put_model
 
 # Candidate layouts drawn per reset; where none is valid the first is taken unchecked. Bounding
 # circles of three objects on the 0.5 m table leave few valid places when the sizes drawn are
@@ -78,6 +78,8 @@ class EnvConfig:
     # MJX's physics implementation: "jax" runs on every JAX device; "warp" (MuJoCo Warp, an
     # optional install) is faster on NVIDIA GPUs and simulates cylinders as true cylinders.
     impl: str = "jax"
+    # How a GPU runs MuJoCo Warp's step as a CUDA graph (sim.mjx_backend.WARP_GRAPH_MODES).
+    warp_graph_mode: str = "staged"
     # What strikes (envs.drives): "tip", the light sphere on slide servos; "arm", the whole UR5 on
     # its joint servos, as the plain-MuJoCo twin simulates it.
     robot: str = "tip"
@@ -88,6 +90,7 @@ class EnvConfig:
             raise ValueError(f"EnvConfig.task must be one of {TASKS}, got {self.task!r}")
         if self.impl not in IMPLS:
             raise ValueError(f"EnvConfig.impl must be one of {IMPLS}, got {self.impl!r}")
+        check_warp_graph_mode(self.warp_graph_mode)
         if self.robot not in ROBOTS:
             raise ValueError(f"EnvConfig.robot must be one of {ROBOTS}, got {self.robot!r}")
         if self.max_strikes < 1:
@@ -150,10 +153,9 @@ class StrikeTask:
         self.drive = make_drive(config.robot, self.with_obstacles, primitive_cylinders=warp)
         self.mj_model = self.drive.mj_model
         self.index = model_lib.ModelIndex.of(self.mj_model)
-        self.mjx_model = mjx.put_model(self.mj_model, impl=config.impl)
+        self.mjx_model = put_model(self.mj_model, config.impl, config.warp_graph_mode)
         self.nominal_meshes = None if warp else model_lib.nominal_cylinder_meshes(self.mjx_model, self.index)
         if warp:
-            self.mjx_model = quiet_line_search(self.mjx_model)
             # MJX-Warp allocates contacts and constraint rows up front: twice what MJX-JAX's static
             # collision pairs can produce at most (a true cylinder may touch a box at more points
             # than the prism does).

@@ -6,7 +6,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import multiprocessing
-import os
 import signal
 import time
 from collections.abc import Callable, Sequence
@@ -14,6 +13,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 
 from tqdm import tqdm
 
+from mjx_strike import xla_setup
 from mjx_strike.evaluation import metrics
 from mjx_strike.evaluation.config import EvaluationConfig, FrameHook, Policy
 from mjx_strike.evaluation.episodes import RUNNERS
@@ -170,10 +170,9 @@ def evaluate(
 
 def worker_pool(processes: int, policies: dict[str, Policy], config: EvaluationConfig) -> ProcessPoolExecutor:
     """The worker processes of :func:`evaluate`, spawned: JAX's threads do not survive a fork."""
-    # On a GPU each spawned worker would take most of the card's memory at its first JAX call
-    # (XLA's default), starving the others and any training beside them; the workers' networks
-    # are small, so they take what they use (a value set by the user is kept).
-    os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
+    # On a GPU each spawned worker would take most of the card's memory at its first JAX call,
+    # starving the others and any training beside them; spawned, they inherit the setting.
+    xla_setup.allocate_gpu_memory_on_demand(this_process=False)
     context = multiprocessing.get_context("spawn")
     return ProcessPoolExecutor(processes, context, initializer=_start_worker, initargs=(policies, config))
 

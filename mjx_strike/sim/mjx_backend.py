@@ -21,6 +21,13 @@ sys.stdout.writelines(
 )
 
 IMPLS = ("jax", "warp")
+# How MuJoCo Warp's step runs as a CUDA graph on a GPU (EnvConfig.warp_graph_mode); on a CPU no
+# graph is captured. "warp", MJX's own default, captures one graph per set of buffer addresses
+# XLA passes in and keeps 32: inside this project's jitted rollouts that recaptured so often that
+# a batched step cost 11 to 15 ms at any batch size (H200). "staged" captures once against fixed
+# staging buffers and copies inputs and outputs through them inside the graph; "staged_ex"
+# copies outside it.
+WARP_GRAPH_MODES = {"staged": "WARP_STAGED", "staged_ex": "WARP_STAGED_EX", "warp": "WARP"}
 WARP_INSTALL_COMMAND = 'pip install -e ".[warp]"'
 
 if _mjx_warp.WARP_INSTALLED:
@@ -44,6 +51,23 @@ def check_impl(impl: str) -> None:
             f"impl 'warp' needs MuJoCo Warp (the warp-lang package), which is not installed; "
             f"install it with: {WARP_INSTALL_COMMAND}"
         )
+
+
+def check_warp_graph_mode(mode: str) -> None:
+    if mode not in WARP_GRAPH_MODES:
+        raise ValueError(f"warp_graph_mode must be one of {tuple(WARP_GRAPH_MODES)}, got {mode!r}")
+
+
+def put_model(mj_model, impl: str, warp_graph_mode: str = "staged"):
+    """``mjx.put_model`` for ``impl``; under Warp, captured as ``warp_graph_mode`` says on a GPU
+    and without line-search warnings (:func:`quiet_line_search`)."""
+    check_impl(impl)
+    if impl != "warp":
+        return mjx.put_model(mj_model, impl=impl)
+    check_warp_graph_mode(warp_graph_mode)
+    on_cpu = jax.devices()[0].platform == "cpu"
+    graph_mode = None if on_cpu else getattr(_mjx_warp.types.GraphMode, WARP_GRAPH_MODES[warp_graph_mode])
+    return quiet_line_search(mjx.put_model(mj_model, impl="warp", graph_mode=graph_mode))
 
 
 def data_batch_axes(data):
@@ -77,9 +101,12 @@ def quiet_line_search(model):
 __all__ = [
     "IMPLS",
     "ImplUnavailableError",
+    "WARP_GRAPH_MODES",
     "check_impl",
+    "check_warp_graph_mode",
     "data_batch_axes",
     "mjx",
+    "put_model",
     "quiet_line_search",
     "warp_available",
 ]
