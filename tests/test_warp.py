@@ -106,3 +106,16 @@ def test_primitive_cylinder_parameters_equal_a_model_compiled_with_them(global_w
     np.testing.assert_allclose(
         np.asarray(applied.geom_aabb[cylinder]).reshape(-1)[3:], compiled.geom_aabb[cylinder][3:], rtol=1e-6
     )
+
+
+def test_a_graph_mode_applies_on_a_gpu_only(lowlevel):
+    from mjx_strike.sim import mjx_backend
+
+    env = lowlevel["warp"][0]
+    graph_modes = mjx_backend._mjx_warp.types.GraphMode
+    for mode in mjx_backend.WARP_GRAPH_MODES:
+        model = mjx_backend.put_model(env.mj_model, "warp", mode)
+        # A CPU runs Warp's kernels one by one: JAX mode, whatever a GPU would capture.
+        assert model.opt._impl.graph_mode == graph_modes.JAX
+    with pytest.raises(ValueError, match="warp_graph_mode must be one of"):
+        mjx_backend.put_model(env.mj_model, "warp", "cuda")
