@@ -1,14 +1,15 @@
 """Throughput of the push-by-strike environment against raw batched ``mjx.step``, for each MJX
 implementation.
 
-For each implementation, case and batch size: compile time of a jitted rollout, strikes/s and
-physics steps/s of a random policy through ``mjx_strike.envs.rollout``, and raw ``mjx.step``
-steps/s of the same models and batch in the same run (driving the same strike motion, and with
-everything at rest), with the ratios. The cases: the low-level task, the global task without and
-with its height map, and both tasks with the whole arm striking (``EnvConfig(robot="arm")``)
-instead of the tip. The implementations run one after the other in one process on one device.
-Prints a table (with Warp's speed-up over JAX where both ran) and writes the results, the command,
-the device and the package versions to --out.
+For each implementation (under Warp, each of --warp-graph-modes), case and batch size: compile
+time of a jitted rollout, strikes/s and physics steps/s of a random policy through
+``mjx_strike.envs.rollout``, and raw ``mjx.step`` steps/s of the same models and batch in the same
+run (driving the same strike motion, and with everything at rest), with the ratios, and the
+contacts in effect and Warp's solver iterations at the end of that strike motion. The cases: the
+low-level task, the global task without and with its height map, and both tasks with the whole arm
+striking (``EnvConfig(robot="arm")``) instead of the tip. The implementations run one after the
+other in one process on one device. Prints a table (with Warp's speed-up over JAX where both ran)
+and writes the results, the command, the device and the package versions to --out.
 
     python benchmarks/bench.py --impl jax warp --num-envs 2048 8192 32768 --out bench.json
 """
@@ -27,7 +28,14 @@ import jax
 from mjx_strike import EnvConfig, StrikeEnv, random_policy, rollout, xla_setup
 from mjx_strike.envs.wrappers import vmap_with_axes
 from mjx_strike.files import atomic_path, check_writable
-from mjx_strike.sim.mjx_backend import IMPLS, WARP_GRAPH_MODES, check_impl, data_batch_axes, mjx
+from mjx_strike.sim.mjx_backend import (
+    DEFAULT_WARP_GRAPH_MODE,
+    IMPLS,
+    WARP_GRAPH_MODES,
+    check_impl,
+    data_batch_axes,
+    mjx,
+)
 
 jax.config.update("jax_default_matmul_precision", "highest")
 
@@ -45,11 +53,14 @@ def time_call(fn, *args, repeats=3):
     return best
 
 
-def bench_one(impl, case, num_envs, strikes, warp_graph_mode=None):
+def bench_one(impl, case, num_envs, strikes, warp_graph_mode=DEFAULT_WARP_GRAPH_MODE):
     robot = "arm" if case.startswith("arm-") else "tip"
     task = case.removeprefix("arm-").removesuffix("-nomap")
-    graph = {} if warp_graph_mode is None else {"warp_graph_mode": warp_graph_mode}
-    env = StrikeEnv(EnvConfig(task=task, render_heightmap=case == "global", impl=impl, robot=robot, **graph))
+    env = StrikeEnv(
+        EnvConfig(
+            task=task, render_heightmap=case == "global", impl=impl, robot=robot, warp_graph_mode=warp_graph_mode
+        )
+    )
     policy = random_policy(env.num_actions)
     keys = jax.random.split(jax.random.PRNGKey(0), num_envs)
     state = jax.jit(env.reset)(keys)
@@ -181,7 +192,7 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--impl", nargs="+", default=["jax"], choices=IMPLS, help="MJX implementations to time")
     parser.add_argument(
-        "--warp-graph-modes", nargs="+", default=["staged"], choices=WARP_GRAPH_MODES,
+        "--warp-graph-modes", nargs="+", default=[DEFAULT_WARP_GRAPH_MODE], choices=WARP_GRAPH_MODES,
         help="with warp: the CUDA graph modes to time, each as its own rows",
     )
     parser.add_argument("--num-envs", type=int, nargs="+", default=[2048, 8192, 32768])
@@ -213,7 +224,8 @@ def main(argv=None):
         "versions": package_versions(),
     }
     results = []
-    runs = [(impl, mode) for impl in args.impl for mode in (args.warp_graph_modes if impl == "warp" else [None])]
+    modes = {impl: args.warp_graph_modes if impl == "warp" else [DEFAULT_WARP_GRAPH_MODE] for impl in args.impl}
+    runs = [(impl, mode) for impl in args.impl for mode in modes[impl]]
     for impl, mode in runs:
         for case in args.cases:
             for n in args.num_envs:

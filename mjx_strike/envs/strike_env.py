@@ -32,7 +32,15 @@ from mjx_strike.envs.drives import ROBOTS, make_drive
 from mjx_strike.envs.wrappers import AutoReset, Batched
 from mjx_strike.scene.schema import OBSTACLE_SIZE_RANGES, TARGET_SIZE_RANGES
 from mjx_strike.sim import model as model_lib
-from mjx_strike.sim.mjx_backend import IMPLS, check_impl, check_warp_graph_mode, data_batch_axes, mjx, put_model
+from mjx_strike.sim.mjx_backend import (
+    DEFAULT_WARP_GRAPH_MODE,
+    IMPLS,
+    check_impl,
+    check_warp_graph_mode,
+    data_batch_axes,
+    mjx,
+    put_model,
+)
 
 # Candidate layouts drawn per reset; where none is valid the first is taken unchecked. Bounding
 # circles of three objects on the 0.5 m table leave few valid places when the sizes drawn are
@@ -79,7 +87,7 @@ class EnvConfig:
     # optional install) is faster on NVIDIA GPUs and simulates cylinders as true cylinders.
     impl: str = "jax"
     # How a GPU runs MuJoCo Warp's step as a CUDA graph (sim.mjx_backend.WARP_GRAPH_MODES).
-    warp_graph_mode: str = "staged"
+    warp_graph_mode: str = DEFAULT_WARP_GRAPH_MODE
     # What strikes (envs.drives): "tip", the light sphere on slide servos; "arm", the whole UR5 on
     # its joint servos, as the plain-MuJoCo twin simulates it.
     robot: str = "tip"

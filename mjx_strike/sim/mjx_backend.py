@@ -28,6 +28,7 @@ IMPLS = ("jax", "warp")
 # staging buffers and copies inputs and outputs through them inside the graph; "staged_ex"
 # copies outside it.
 WARP_GRAPH_MODES = {"staged": "WARP_STAGED", "staged_ex": "WARP_STAGED_EX", "warp": "WARP"}
+DEFAULT_WARP_GRAPH_MODE = "staged"
 WARP_INSTALL_COMMAND = 'pip install -e ".[warp]"'
 
 if _mjx_warp.WARP_INSTALLED:
@@ -58,7 +59,7 @@ def check_warp_graph_mode(mode: str) -> None:
         raise ValueError(f"warp_graph_mode must be one of {tuple(WARP_GRAPH_MODES)}, got {mode!r}")
 
 
-def put_model(mj_model, impl: str, warp_graph_mode: str = "staged"):
+def put_model(mj_model, impl: str, warp_graph_mode: str = DEFAULT_WARP_GRAPH_MODE):
     """``mjx.put_model`` for ``impl``; under Warp, captured as ``warp_graph_mode`` says on a GPU
     and without line-search warnings (:func:`quiet_line_search`)."""
     check_impl(impl)
@@ -99,6 +100,7 @@ def quiet_line_search(model):
 
 
 __all__ = [
+    "DEFAULT_WARP_GRAPH_MODE",
     "IMPLS",
     "ImplUnavailableError",
     "WARP_GRAPH_MODES",
