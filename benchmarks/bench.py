@@ -45,12 +45,13 @@ EXIT_USAGE = 2
 
 
 def time_call(fn, *args, repeats=3):
+    """The best of ``repeats`` wall-clock times of ``fn(*args)``, and its last output."""
     best = float("inf")
     for _ in range(repeats):
         start = time.perf_counter()
-        jax.block_until_ready(fn(*args))
+        output = jax.block_until_ready(fn(*args))
         best = min(best, time.perf_counter() - start)
-    return best
+    return best, output
 
 
 def bench_one(impl, case, num_envs, strikes, warp_graph_mode=DEFAULT_WARP_GRAPH_MODE):
@@ -73,7 +74,7 @@ def bench_one(impl, case, num_envs, strikes, warp_graph_mode=DEFAULT_WARP_GRAPH_
     start = time.perf_counter()
     compiled = run.lower(state, jax.random.PRNGKey(1)).compile()
     compile_s = time.perf_counter() - start
-    seconds = time_call(compiled, state, jax.random.PRNGKey(2))
+    seconds, _ = time_call(compiled, state, jax.random.PRNGKey(2))
     strikes_per_s = num_envs * strikes / seconds
     physics_per_s = strikes_per_s * env.substeps_per_strike
 
@@ -109,9 +110,9 @@ def bench_one(impl, case, num_envs, strikes, warp_graph_mode=DEFAULT_WARP_GRAPH_
     raw_strike = raw_strike.lower(state.params, start_data, ctrls).compile()
     raw_compile_s = time.perf_counter() - start
     raw_rest = raw_rest.lower(state.params, state.data).compile()
-    raw_per_s = num_envs * env.substeps_per_strike / time_call(raw_strike, state.params, start_data, ctrls)
-    struck = raw_strike(state.params, start_data, ctrls)
-    rest_per_s = num_envs * substeps / time_call(raw_rest, state.params, state.data)
+    raw_seconds, struck = time_call(raw_strike, state.params, start_data, ctrls)
+    raw_per_s = num_envs * env.substeps_per_strike / raw_seconds
+    rest_per_s = num_envs * substeps / time_call(raw_rest, state.params, state.data)[0]
     return {
         "impl": impl,
         "warp_graph_mode": env.config.warp_graph_mode if impl == "warp" else None,
@@ -134,17 +135,17 @@ def bench_one(impl, case, num_envs, strikes, warp_graph_mode=DEFAULT_WARP_GRAPH_
         "ms_per_batched_physics_step": 1e3 * seconds / (strikes * env.substeps_per_strike),
         # What the solver faced at the end of the raw strike motion, per environment (MJX-JAX
         # does not count its solver's iterations).
-        "active_contacts_per_env": active_contacts(struck, num_envs),
+        "active_contacts_per_env": active_contacts(impl, struck, num_envs),
         "solver_iterations_per_env": (
             float(jax.numpy.mean(struck._impl.solver_niter)) if impl == "warp" else None
         ),
     }
 
 
-def active_contacts(data, num_envs) -> float:
+def active_contacts(impl, data, num_envs) -> float:
     """Mean contacts in effect per environment: MuJoCo Warp counts the contacts it generated;
     MJX-JAX holds every candidate contact, in effect where its distance is below zero."""
-    if data.impl == mjx.Impl.WARP:
+    if impl == "warp":
         return float(jax.numpy.sum(data._impl.nacon)) / num_envs
     return float(jax.numpy.sum(data._impl.contact.dist < 0)) / num_envs
 
