@@ -172,6 +172,7 @@ def assert_trees_equal(a, b):
         (dict(collision_penalty=-1.0), "collision_penalty must be a finite number >= 0"),
         (dict(obstacle_moved_penalty=float("nan")), "obstacle_moved_penalty must be a finite number >= 0"),
         (dict(obstacle_moved_threshold=0.0), "obstacle_moved_threshold must be > 0"),
+        (dict(out_of_bounds_penalty=-5.0), "out_of_bounds_penalty must be a finite number >= 0"),
         (dict(select_metric="eval_return"), "select_metric must be one of"),
         (dict(dqn=DQNConfig(learning_rate=float("inf"))), "learning_rate must be a finite number > 0"),
         (dict(start_margin=-0.01), "start_margin must be in [0, 0.165)"),
@@ -189,19 +190,21 @@ def test_config_round_trips_through_a_dict():
 
 def test_collision_penalty_reaches_the_environment_and_older_configs_load():
     config = dataclasses.replace(TINY, agent="global", collision_penalty=1000.0, obstacle_moved_penalty=20.0,
-                                 obstacle_moved_threshold=0.003)
+                                 obstacle_moved_threshold=0.003, out_of_bounds_penalty=300.0)
     env_config = config.env_config()
     assert env_config.collision_penalty_scale == 1000.0
+    assert env_config.out_of_bounds_penalty == 300.0
     assert (env_config.obstacle_moved_penalty, env_config.obstacle_moved_threshold) == (20.0, 0.003)
     assert dataclasses.replace(TINY, start_margin=0.0).env_config().start_margin == 0.0
     # Checkpoints written before the settings existed hold configs without them: the defaults apply.
     older = TINY.to_dict()
     for name in ("collision_penalty", "obstacle_moved_penalty", "obstacle_moved_threshold", "select_metric",
-                 "start_margin"):
+                 "start_margin", "out_of_bounds_penalty"):
         del older[name]
     restored = TrainConfig.from_dict(older)
     assert restored.collision_penalty == EnvConfig().collision_penalty_scale
     assert restored.start_margin == EnvConfig().start_margin
+    assert restored.out_of_bounds_penalty == EnvConfig().out_of_bounds_penalty
     assert (restored.obstacle_moved_penalty, restored.select_metric) == (0.0, "eval_success")
 
 

@@ -45,6 +45,8 @@ class TrainConfig:
     collision_penalty: float = EnvConfig.collision_penalty_scale
     obstacle_moved_penalty: float = EnvConfig.obstacle_moved_penalty
     obstacle_moved_threshold: float = EnvConfig.obstacle_moved_threshold
+    # Reward lost by a strike that puts the target off the table (EnvConfig).
+    out_of_bounds_penalty: float = EnvConfig.out_of_bounds_penalty
     # The global agent's fraction of layouts with the straight path blocked (EnvConfig).
     blocked_fraction: float = EnvConfig.blocked_fraction
     # How far inside the table edge targets start (EnvConfig).
@@ -82,6 +84,7 @@ class TrainConfig:
             collision_penalty_scale=self.collision_penalty,
             obstacle_moved_penalty=self.obstacle_moved_penalty,
             obstacle_moved_threshold=self.obstacle_moved_threshold,
+            out_of_bounds_penalty=self.out_of_bounds_penalty,
             blocked_fraction=self.blocked_fraction,
             start_margin=self.start_margin,
             render_heightmap=False,
@@ -112,7 +115,7 @@ class TrainConfig:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
         if self.learning_starts < 0:
             raise ValueError(f"learning_starts must be >= 0, got {self.learning_starts}")
-        for name in ("collision_penalty", "obstacle_moved_penalty"):
+        for name in ("collision_penalty", "obstacle_moved_penalty", "out_of_bounds_penalty"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {value}")
@@ -235,6 +238,12 @@ SETTINGS = (
         "global agent: reward lost for each obstacle a strike moves further than --obstacle-moved-threshold",
     ),
     ("--obstacle-moved-threshold", "obstacle_moved_threshold", float, "metres; see --obstacle-moved-penalty"),
+    (
+        "--out-of-bounds-penalty",
+        "out_of_bounds_penalty",
+        float,
+        "reward lost by a strike that puts the target off the table (the paper's 100)",
+    ),
     (
         "--blocked-fraction",
         "blocked_fraction",
