@@ -56,14 +56,14 @@ def global_on_shipped_scenes():
     return on_shipped_scenes("global_rl", GLOBAL, "global")
 
 
-# Bounds on the global agent's replica means, measured at 99.0 % success (s03 7 of 8), 75.0 %
-# collision-free success [51, 90] and Average APD 7.25e-3 [0.9, 13.6] (README, Table I). Seven
-# scenes are collision-free in every replica and s12 in none; s01, s03, s05 and s07 are mixed,
-# and their binomial spread is 2.3 episodes (sd), so the margin is 8 of the 96 episodes (3.4 sd).
-# Success may lose four chaotic failures more. The APD bound is the global agent's target
-# (README), room for 21 more episodes like the worst replica seen (APD 57.9e-3, s05).
+# Bounds on the global agent's replica means, measured at 100 % success, 76.0 % collision-free
+# success [55, 89] and Average APD 8.17e-3 [0.6, 15.7] (README, Table I). Seven scenes are
+# collision-free in every replica; s01, s05, s07, s10 and s12 are mixed (5, 2, 1, 5 and 4 of 8),
+# and their binomial spread is 2.9 episodes (sd), so the margin is 10 of the 96 episodes (3.5 sd).
+# Success may lose six chaotic failures. The APD bound is the global agent's target (README),
+# room for 7 more episodes like the worst replica seen (APD 150e-3, s10).
 MIN_GLOBAL_SUCCESS = 0.94
-MIN_GLOBAL_COLLISION_FREE = 0.75 - 8 / 96
+MIN_GLOBAL_COLLISION_FREE = (73 - 10) / 96
 MAX_GLOBAL_AVERAGE_APD = 20e-3
 
 

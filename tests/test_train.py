@@ -563,6 +563,13 @@ def test_a_strike_total_rounded_up_more_than_twofold_is_noted():
     )
 
 
+def test_warp_under_implicitfast_is_pointed_to_euler():
+    assert driver.integrator_note(TINY) is None  # MJX-JAX
+    assert driver.integrator_note(dataclasses.replace(TINY, impl="warp", integrator="euler")) is None
+    note = driver.integrator_note(dataclasses.replace(TINY, impl="warp", integrator="implicitfast"))
+    assert note is not None and "--integrator euler" in note and "non-finite" in note
+
+
 def test_a_cpu_run_of_hours_is_announced_with_its_estimate():
     from mjx_strike.agent.config import PAPER_BUDGET_STRIKES, default_config
 

@@ -315,6 +315,18 @@ def cpu_time_note(config: TrainConfig, strikes_done: int = 0) -> str | None:
     )
 
 
+def integrator_note(config: TrainConfig) -> str | None:
+    """A note for MuJoCo Warp under implicitfast, where struck boxes can blow up: Euler removed
+    that in training on a GPU and learned as well (README, Results, Training)."""
+    if config.impl != "warp" or config.integrator != "implicitfast":
+        return None
+    return (
+        "note: under --impl warp with the twin's implicitfast integrator about 2 strikes in a thousand go "
+        "non-finite (left out of training); with --integrator euler none of the low-level task's and 7 per "
+        "million of the global task's did in the GPU runs measured, which learned as well"
+    )
+
+
 def diverged(metrics) -> bool:
     """Whether a chunk left NaN or infinity in the networks or the optimiser, or made updates with
     a non-finite loss (a chunk without updates reports a NaN loss by design)."""
@@ -391,7 +403,7 @@ def run_training(
         f"{agent} agent on {config.devices} x {jax.devices()[0].device_kind}: {config.num_envs} environments, "
         f"{config.strikes_per_chunk} strikes per chunk, up to {config.total_strikes} strikes -> {paths['out']}"
     )
-    for note in (strike_budget_note(config), cpu_time_note(config, strikes_done)):
+    for note in (strike_budget_note(config), cpu_time_note(config, strikes_done), integrator_note(config)):
         if note:
             log(note)
 
