@@ -60,7 +60,7 @@ def global_on_shipped_scenes():
 # success [55, 89] and Average APD 8.17e-3 [0.6, 15.7] (README, Table I). Seven scenes are
 # collision-free in every replica; s01, s05, s07, s10 and s12 are mixed (5, 2, 1, 5 and 4 of 8),
 # and their binomial spread is 2.9 episodes (sd), so the margin is 10 of the 96 episodes (3.5 sd).
-# Success may lose six chaotic failures. The APD bound is the global agent's target (README),
+# Success may lose five chaotic failures. The APD bound is the global agent's target (README),
 # room for 7 more episodes like the worst replica seen (APD 150e-3, s10).
 MIN_GLOBAL_SUCCESS = 0.94
 MIN_GLOBAL_COLLISION_FREE = (73 - 10) / 96

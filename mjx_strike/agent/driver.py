@@ -316,8 +316,8 @@ def cpu_time_note(config: TrainConfig, strikes_done: int = 0) -> str | None:
 
 
 def integrator_note(config: TrainConfig) -> str | None:
-    """A note for MuJoCo Warp under implicitfast, where struck boxes can blow up: Euler removed
-    that in training on a GPU and learned as well (README, Results, Training)."""
+    """A note for MuJoCo Warp under implicitfast, where struck boxes can blow up: Euler all but
+    removed that in training on a GPU and learned as well (README, Results, Training)."""
     if config.impl != "warp" or config.integrator != "implicitfast":
         return None
     return (
