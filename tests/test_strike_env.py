@@ -135,8 +135,14 @@ def test_truncation_is_not_terminal(fns, start, env):
     assert bool(np.all(after.done))
 
 
-def test_nonfinite_physics_is_reset_and_marked(fns, start):
-    bad = start.replace(data=start.data.replace(qvel=start.data.qvel.at[0, 0].set(jnp.nan)))
+@pytest.mark.parametrize(
+    "axis, speed", [(2, jnp.nan), (2, 1e4), (0, 15.0)], ids=["non-finite", "kilometres up", "metres off the table"]
+)
+def test_diverged_physics_is_reset_and_marked(env, fns, start, axis, speed):
+    # The finite cases stay finite through the strike (free flight) but end where no push sends
+    # a box: kilometres up, or metres beside the table within every joint's bound.
+    dof = env.index.target_qvel + axis
+    bad = start.replace(data=start.data.replace(qvel=start.data.qvel.at[0, dof].set(speed)))
     after = fns["step"](bad, jnp.zeros(N, jnp.int32))
     assert not bool(after.valid[0]) and bool(np.all(after.valid[1:]))
     assert bool(after.metrics["nonfinite"][0])

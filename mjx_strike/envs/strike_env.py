@@ -138,8 +138,9 @@ class State:
 
     ``obs`` is the observation to act on (after an auto-reset); ``final_obs`` the true observation
     reached by the last strike, before any reset; ``terminal`` marks goal reached or out of bounds,
-    ``truncated`` the strike limit; ``valid`` is False where physics went non-finite and the
-    environment was reset (learners must drop that transition).
+    ``truncated`` the strike limit; ``valid`` is False where physics diverged (non-finite, or
+    finite far beyond any real motion) and the environment was reset (learners must drop that
+    transition).
     """
 
     data: mjx.Data
@@ -494,7 +495,8 @@ class StrikeTask:
     def step(self, state: State, action) -> State:
         """One strike. A finished episode is not reset here (``wrappers.AutoReset`` does that);
         ``terminal`` marks goal reached or out of bounds, ``truncated`` the strike limit;
-        where physics went non-finite the step is marked invalid and done.
+        where physics diverged (non-finite, or finite beyond ``sim.model``'s bounds) the step is
+        marked invalid and done; its metric and counter keep the name ``nonfinite``.
         """
         cfg = self.config
         action = jnp.asarray(action, jnp.int32)
@@ -502,7 +504,8 @@ class StrikeTask:
         data, plan, blocked = self.run_strike(state.params, state.data, action)
         target, obstacles = self.object_poses(data)
 
-        finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
+        object_xy = jnp.concatenate([target[None, :2], obstacles[:, :2]])
+        stable = ~model_lib.physics_diverged(data.qpos, data.qvel, object_xy)
         outcome = strike_outcome(
             cfg, before_target, target, data.qpos[self.index.target_qpos + 2],
             before_obstacles, obstacles, state.goal,
@@ -514,12 +517,12 @@ class StrikeTask:
         strikes = state.info["strikes"] + 1
         terminal = success | out_of_bounds
         truncated = (strikes >= cfg.max_strikes) & ~terminal
-        reward = jnp.where(finite, reward, 0.0)
-        terminal = terminal & finite
-        truncated = truncated & finite
-        done = terminal | truncated | ~finite
+        reward = jnp.where(stable, reward, 0.0)
+        terminal = terminal & stable
+        truncated = truncated & stable
+        done = terminal | truncated | ~stable
         final_obs = self.observe(data, state.params, state.goal)
-        final_obs = jax.tree.map(lambda x: jnp.where(finite, x, jnp.zeros_like(x)), final_obs)
+        final_obs = jax.tree.map(lambda x: jnp.where(stable, x, jnp.zeros_like(x)), final_obs)
         episode_return = state.info["episode_return"] + reward
 
         return state.replace(
@@ -530,24 +533,24 @@ class StrikeTask:
             done=done,
             terminal=terminal,
             truncated=truncated,
-            valid=finite,
+            valid=stable,
             metrics={
-                "success": success & finite,
-                "out_of_bounds": out_of_bounds & finite,
+                "success": success & stable,
+                "out_of_bounds": out_of_bounds & stable,
                 "unreachable": ~plan.reachable,
                 "blocked": blocked,
-                "nonfinite": ~finite,
-                "goal_distance": jnp.where(finite, distance, 0.0),
-                "obstacle_displacement": jnp.where(finite, displacement, 0.0),
-                "obstacle_moved": jnp.where(finite, outcome["obstacle_moved"], 0.0),
+                "nonfinite": ~stable,
+                "goal_distance": jnp.where(stable, distance, 0.0),
+                "obstacle_displacement": jnp.where(stable, displacement, 0.0),
+                "obstacle_moved": jnp.where(stable, outcome["obstacle_moved"], 0.0),
             },
             info={
                 **state.info,
                 "strikes": strikes,
                 "episode_return": episode_return,
                 "episode_strikes": jnp.where(done, strikes, state.info["episode_strikes"]),
-                "episode_success": jnp.where(done, success & finite, state.info["episode_success"]),
-                "nonfinite_count": state.info["nonfinite_count"] + (~finite).astype(jnp.int32),
+                "episode_success": jnp.where(done, success & stable, state.info["episode_success"]),
+                "nonfinite_count": state.info["nonfinite_count"] + (~stable).astype(jnp.int32),
             },
         )
 

@@ -53,6 +53,25 @@ INTEGRATORS = {
     "euler": mujoco.mjtIntegrator.mjINT_EULER,
 }
 
+# Physics that blew up can stay finite: under MuJoCo Warp's implicitfast struck boxes were flung
+# 9 m to 1,100 km in one strike. Every joint of these models stays within a few metres (radians)
+# of the table and moves at a few m/s (rad/s), and an object pushed off the table lands within a
+# metre of it, so a state beyond these bounds has diverged.
+DIVERGED_POSITION = 10.0
+DIVERGED_VELOCITY = 1000.0
+DIVERGED_OBJECT_DISTANCE = 2.0  # m from the table's centre, in the table's plane
+
+
+def physics_diverged(qpos: jax.Array, qvel: jax.Array, object_xy: jax.Array) -> jax.Array:
+    """Whether one environment's state is non-finite or beyond the bounds above (``object_xy``
+    [K, 2]: where the target and the obstacles are)."""
+    within = (
+        (jnp.abs(qpos) <= DIVERGED_POSITION).all()
+        & (jnp.abs(qvel) <= DIVERGED_VELOCITY).all()
+        & (jnp.linalg.norm(object_xy, axis=-1) <= DIVERGED_OBJECT_DISTANCE).all()
+    )
+    return ~within  # NaN fails every comparison, so non-finite states count as diverged
+
 
 # The prism in the file has radius 0.025 m and height 0.04 m; other sizes scale its vertices.
 NOMINAL_CYLINDER = (0.025, 0.04)
