@@ -131,6 +131,7 @@ def run(args) -> int:
         "framework": selection.AGENT_FRAMEWORKS[candidates[0].agent],
         "metric": metric,
         "training_margin": args.training_margin,
+        "scenes": [scene.name for scene in scenes],
         "snapshots": [],
         "partial": True,
     }

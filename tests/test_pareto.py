@@ -51,11 +51,40 @@ def test_the_tool_draws_the_figure_and_prints_the_table(tmp_path):
     assert rows["penalty 100"].rstrip().endswith("yes") and rows["penalty 1000"].rstrip().endswith("yes")
 
 
+def selection_file(path, rows, scenes=("r01", "r02"), replicas=2, chosen=None):
+    """A select_snapshot.py table of global snapshots, ``rows`` (strikes, success, collision-free, APD)."""
+    snapshots = []
+    for strikes, success, collision_free, apd in rows:
+        figures = json.loads(results_file(path, success, collision_free, apd).read_text())["frameworks"]["global_rl"]
+        del figures["paper"]
+        snapshots.append({"file": f"strikes_{strikes:09d}.msgpack", "strikes": strikes, **figures})
+    table = {"framework": "global_rl", "settings": {"replicas": replicas}, "snapshots": snapshots,
+             "partial": False, "chosen": chosen}
+    if scenes is not None:
+        table["scenes"] = list(scenes)
+    path.write_text(json.dumps(table))
+    return path
+
+
+def test_a_selection_table_gives_a_point_per_validated_snapshot(tmp_path, capsys):
+    shipped = results_file(tmp_path / "shipped.json", 0.9, 0.8, 0.010)
+    rows = [(491520, 0.8, 0.7, 0.009), (614400, 0.85, 0.75, 0.008)]
+    table = selection_file(tmp_path / "selection.json", rows, chosen="strikes_000614400.msgpack")
+    out = tmp_path / "pareto.png"
+    assert pareto.main(["--out", str(out), f"shipped={shipped}", f"run={table}"]) == 0
+    lines = {line.split("|")[0].strip(): line for line in capsys.readouterr().out.splitlines() if "|" in line}
+    assert "run 491,520" in lines and "run 614,400 (chosen)" in lines
+    assert "85.0 [75.0, 95.0]" in lines["run 614,400 (chosen)"]
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
 @pytest.mark.parametrize("problem, message", [
     ("other scenes", "points must share their scenes"),
     ("no global figures", "no global_rl figures"),
     ("no label", "expected LABEL=RESULTS.json"),
     ("same label", "labels repeat"),
+    ("older selection", "names no scenes"),
+    ("empty selection", "validated no snapshot yet"),
 ])
 def test_files_that_cannot_share_a_plot_are_refused_with_exit_2(tmp_path, problem, message):
     good = results_file(tmp_path / "good.json", 1.0, 0.1, 0.16)
@@ -66,6 +95,10 @@ def test_files_that_cannot_share_a_plot_are_refused_with_exit_2(tmp_path, proble
         specs.append(f"astar={results_file(tmp_path / 'astar.json', 1.0, 1.0, 0.004, framework='astar_lowlevel')}")
     elif problem == "no label":
         specs.append(str(good))
+    elif problem == "older selection":
+        specs.append(f"run={selection_file(tmp_path / 'old.json', [(480, 0.5, 0.5, 0.01)], scenes=None)}")
+    elif problem == "empty selection":
+        specs.append(f"run={selection_file(tmp_path / 'empty.json', [])}")
     else:
         specs.append(f"good={good}")
     out = tmp_path / "pareto.png"

@@ -62,7 +62,7 @@ def selected(run, tmp_path_factory):
     return code, json.loads(table.read_text()), out
 
 
-def test_the_snapshot_that_validates_best_is_chosen_over_training_s_best(selected):
+def test_the_snapshot_that_validates_best_is_chosen_over_training_s_best(run, selected):
     code, table, out = selected
     assert code == 0 and table["partial"] is False
     rows = {row["strikes"]: row for row in table["snapshots"]}
@@ -72,6 +72,7 @@ def test_the_snapshot_that_validates_best_is_chosen_over_training_s_best(selecte
     assert table["framework"] == "astar_lowlevel"
     assert table["command"].startswith("python select_snapshot.py")
     assert table["settings"]["replicas"] == 1 and table["machine"]["cpu"]
+    assert table["scenes"] == [scene.name for scene in load_scenes(run[1])]  # what tools/pareto.py compares
     content = checkpoint.read_policy(out)
     assert content["metadata"]["validation"]["success_rate"] == 1.0
     assert content["metadata"]["strikes"] == 960

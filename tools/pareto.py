@@ -13,6 +13,11 @@ each results file's 95 % intervals as error bars, the paper's global agent as a 
 (no other point has more success at no more APD) are filled. The table printed last gives the
 same figures. Every file must hold the same scenes and replicas: points measured on different
 scenes are not comparable, and a mismatch is an error.
+
+A ``select_snapshot.py`` table (``RUN/selection.json``) gives one point per snapshot it validated,
+labelled LABEL and the snapshot's strikes, the chosen one marked:
+
+    python tools/pareto.py --out runs/global/pareto.png "penalty 1000=runs/global/selection.json"
 """
 
 from __future__ import annotations
@@ -40,8 +45,26 @@ class PointError(ValueError):
     """A labelled results file that cannot be plotted; the message names it."""
 
 
-def read_point(spec: str, framework: str = FRAMEWORK) -> dict:
-    """The figures of ``framework`` in the results file of ``spec`` (``LABEL=PATH``)."""
+def _point(label: str, path: str, scenes, replicas, partial, figures: dict) -> dict:
+    return {
+        "label": label,
+        "path": path,
+        "scenes": tuple(scenes),
+        "replicas": int(replicas),
+        "partial": bool(partial),
+        "success": figures["success_rate"],
+        "success_ci": tuple(figures["success_rate_ci"]),
+        "collision_free": figures["collision_free_success_rate"],
+        "collision_free_ci": tuple(figures["collision_free_success_rate_ci"]),
+        "apd": figures["avg_apd"],
+        "apd_ci": tuple(figures["avg_apd_ci"]),
+        "paper": figures.get("paper"),
+    }
+
+
+def read_points(spec: str, framework: str = FRAMEWORK) -> list[dict]:
+    """The figures of ``framework`` in the file of ``spec`` (``LABEL=PATH``): one point for an
+    ``evaluate.py`` results file, one per validated snapshot for a ``select_snapshot.py`` table."""
     label, separator, path = spec.partition("=")
     if not separator or not label or not path:
         raise PointError(f"{spec!r}: expected LABEL=RESULTS.json")
@@ -50,22 +73,24 @@ def read_point(spec: str, framework: str = FRAMEWORK) -> dict:
     except (OSError, json.JSONDecodeError) as error:
         raise PointError(f"{path}: not a readable results file: {error}") from error
     try:
-        figures = results["frameworks"][framework]
-        scenes = tuple(scene["name"] for scene in results["scenes"])
-        return {
-            "label": label,
-            "path": path,
-            "scenes": scenes,
-            "replicas": int(results["num_replicas"]),
-            "partial": bool(results.get("partial", False)),
-            "success": figures["success_rate"],
-            "success_ci": tuple(figures["success_rate_ci"]),
-            "collision_free": figures["collision_free_success_rate"],
-            "collision_free_ci": tuple(figures["collision_free_success_rate_ci"]),
-            "apd": figures["avg_apd"],
-            "apd_ci": tuple(figures["avg_apd_ci"]),
-            "paper": figures.get("paper"),
-        }
+        if "snapshots" not in results:
+            figures = results["frameworks"][framework]
+            scenes = [scene["name"] for scene in results["scenes"]]
+            return [_point(label, path, scenes, results["num_replicas"], results.get("partial", False), figures)]
+        if results["framework"] != framework:
+            raise PointError(f"{path}: a selection of {results['framework']} snapshots, not of {framework}")
+        if "scenes" not in results:
+            raise PointError(f"{path}: names no scenes (an older select_snapshot.py wrote it): run it again")
+        if not results["snapshots"]:
+            raise PointError(f"{path}: validated no snapshot yet")
+        replicas = results["settings"]["replicas"]
+        return [
+            _point(
+                f"{label} {row['strikes']:,}" + (" (chosen)" if row["file"] == results.get("chosen") else ""),
+                path, results["scenes"], replicas, results["partial"], row,
+            )
+            for row in results["snapshots"]
+        ]
     except (KeyError, TypeError) as error:
         raise PointError(f"{path}: no {framework} figures in it (missing {error})") from error
 
@@ -170,7 +195,7 @@ def main(argv=None) -> int:
     parser.add_argument("--target-apd", type=float, default=20e-3, help="dashed line (default 0.020)")
     args = parser.parse_args(argv)
     try:
-        points = [read_point(spec, args.framework) for spec in args.points]
+        points = [point for spec in args.points for point in read_points(spec, args.framework)]
         labels = [point["label"] for point in points]
         if len(set(labels)) != len(labels):
             raise PointError(f"labels repeat: {labels}")
