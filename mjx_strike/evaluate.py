@@ -114,6 +114,20 @@ def parse_args(argv=None) -> argparse.Namespace:
     lookahead.add_argument("--lookahead-detour", action="store_true",
                            help="at an episode's first stalled decision, follow for the rest of it an A* path from the "
                            "poses of that moment under the default planner cost, which keeps clear of the obstacles")
+    shield = parser.add_argument_group("global_shielded", "the global agent with a shield that simulates its "
+                                       "favourite strikes in MJX and vetoes those predicted to disturb an obstacle")
+    shield.add_argument("--shield-candidates", type=int, default=4, metavar="C",
+                        help="the agent's best strikes simulated before each strike (default 4)")
+    shield.add_argument("--shield-threshold", type=float, default=0.005, metavar="METRES",
+                        help="a strike predicted to leave an obstacle further than this from where it stood at the "
+                        "episode's start is vetoed (default 0.005)")
+    shield.add_argument("--shield-edge-margin", type=float, default=0.03, metavar="METRES",
+                        help="a strike predicted to leave the target's centre closer than this to the table's edge is "
+                        "vetoed (default 0.03)")
+    shield.add_argument("--shield-samples", type=int, default=1, metavar="K",
+                        help="physics draws (friction, masses) each strike is simulated under; the worst counts "
+                        "(default 1)")
+    shield.add_argument("--shield-seed", type=int, default=0, help="seed of those draws (default 0)")
     physics = parser.add_argument_group("physics", "set on every scene evaluated, replacing what the scenes give "
                                         "(training ranges: friction 0.5 to 1.1, target 0.1 to 0.4 kg)")
     physics.add_argument("--friction", type=float, help="sliding friction of the objects")
@@ -157,6 +171,17 @@ def lookahead_planner(args, config):
     return Lookahead(lookahead_config, config, striker)
 
 
+def shield_config(args):
+    """The ``global_shielded`` shield's settings of the flags; ValueError naming an impossible one."""
+    from mjx_strike.evaluation.shield import ShieldConfig
+
+    config = ShieldConfig(candidates=args.shield_candidates, physics_samples=args.shield_samples,
+                          threshold=args.shield_threshold, edge_margin=args.shield_edge_margin,
+                          seed=args.shield_seed)
+    config.validate()
+    return config
+
+
 def prepare(args, video_backend, tried):
     """Everything a run needs, checked before any episode: (config, scenes, policies, notes,
     recorders, output files, episode log identity, finished episodes)."""
@@ -170,13 +195,17 @@ def prepare(args, video_backend, tried):
     scenes = scene_set(args.scene_file, args.random, args.seed, args.scenes)  # validated as read or drawn
     scenes = with_physics(scenes, args.friction, args.target_mass, args.obstacle_mass)
     check_model_fits(scenes)
-    checkpoints = {"astar_lowlevel": args.lowlevel_checkpoint, "global_rl": args.global_checkpoint}
-    flags = {"astar_lowlevel": "--lowlevel-checkpoint", "global_rl": "--global-checkpoint"}
+    checkpoints = {"astar_lowlevel": args.lowlevel_checkpoint, "global_rl": args.global_checkpoint,
+                   "global_shielded": args.global_checkpoint}
+    flags = {"astar_lowlevel": "--lowlevel-checkpoint", "global_rl": "--global-checkpoint",
+             "global_shielded": "--global-checkpoint"}
+    shield = shield_config(args)
     try:
         planner = None
         if "mjx_lookahead" in args.frameworks:
             planner = lookahead_planner(args, config)
-        chosen, notes = policies.framework_policies(args.frameworks, checkpoints, args.policy == "scripted", planner)
+        chosen, notes = policies.framework_policies(
+            args.frameworks, checkpoints, args.policy == "scripted", planner, shield, config)
     except CheckpointError as error:
         proposer_failed = planner is None and "mjx_lookahead" in args.frameworks  # the striker did not load
         needed = ["astar_lowlevel"] if proposer_failed else [f for f in FRAMEWORKS if f in args.frameworks]
@@ -202,7 +231,7 @@ def prepare(args, video_backend, tried):
     files = ResultFiles.beside(args.json, recorders, args.save_scenes)
     identity = episode_log.run_identity(
         scenes, config, args.replicas,
-        {f: policies.policy_identity(f, checkpoints, args.policy == "scripted", planner) for f in chosen})
+        {f: policies.policy_identity(f, checkpoints, args.policy == "scripted", planner, shield) for f in chosen})
     log_path = episode_log.log_path(args.json)
     finished = episode_log.read(log_path, identity) if args.resume and log_path.exists() else []
     if finished:

@@ -124,7 +124,7 @@ def test_scripted_run_skips_global_rl_with_a_note(tmp_path, capsys):
         ["--scenes", "1", "--replicas", "1", "--policy", "scripted", "--json", str(results_path), "--no-progress"]
     )
     printed = capsys.readouterr().out
-    assert code == 0 and "global RL skipped" in printed
+    assert code == 0 and "Global RL skipped" in printed
     results = json.loads(results_path.read_text())
     assert list(results["frameworks"]) == ["astar_lowlevel"]
     assert any("scripted" in note for note in results["notes"])

@@ -4,6 +4,8 @@
   obstacles (``planner.plan_path``), and the low-level striker, which never sees the obstacles,
   strikes towards each waypoint in turn.
 * ``global_rl``: the scene-aware agent strikes towards the goal on its own.
+* ``global_shielded``: the same agent, its favourite strikes simulated in batched MJX before
+  each strike and those predicted to disturb an obstacle vetoed (``shield.Shield``).
 * ``mjx_lookahead``: before every strike, every candidate sequence of strikes is simulated in
   batched MJX and the best one's first strike is made (``lookahead.Lookahead``).
 
@@ -24,6 +26,7 @@ from mjx_strike.evaluation import astar, metrics
 from mjx_strike.evaluation.config import EvaluationConfig, FrameHook, Policy
 from mjx_strike.evaluation.lookahead import Lookahead
 from mjx_strike.evaluation.planner import plan_path
+from mjx_strike.evaluation.shield import Shield
 from mjx_strike.scene.schema import Scene
 
 
@@ -272,4 +275,48 @@ def run_lookahead(
 # How close a predicted target position must come to the arm's to count as right (metres).
 PREDICTION_TOLERANCE = 0.01
 
-RUNNERS = {"astar_lowlevel": run_astar_lowlevel, "global_rl": run_global, "mjx_lookahead": run_lookahead}
+def run_global_shielded(
+    scene: Scene,
+    shield: Shield,
+    config: EvaluationConfig = EvaluationConfig(),
+    frame_hook: FrameHook | None = None,
+) -> dict:
+    """One episode of the shielded global agent, ended as the global agent's is. Records how
+    often the shield replaced the agent's favourite strike (vetoes) and found none of its
+    candidates clear, how long a decision took (the median over the episode's), and how far the
+    played strike's predicted target position lay from the arm's (``shield`` module docstring)."""
+    env = MujocoStrikeEnv(scene, config.env_config("global"), config.defaults, frame_hook=frame_hook)
+    episode = _Episode(scene, env, config)
+    seconds, errors, vetoes, none_clear = [], [], 0, 0
+    reason = f"goal not reached in {config.global_max_strikes} strikes"
+    for number in range(1, config.global_max_strikes + 1):
+        target, obstacles = env.object_poses()
+        decision = shield.decide(scene, env.observe(), target, obstacles, episode.start_obstacles, number)
+        seconds.append(decision.seconds)
+        vetoes += decision.vetoed
+        none_clear += decision.clear == 0
+        outcome = episode.strike(_RankedStrikes(decision.ranked), None)
+        if outcome.executed and outcome.action == decision.ranked[0]:
+            errors.append(float(np.linalg.norm(outcome.target_pose[:2] - decision.predicted_xy)))
+        stop = _stop_reason(outcome, number)
+        if stop or outcome.success:
+            reason = stop or ""
+            break
+    return episode.record(
+        "global_shielded",
+        reason,
+        # The median: the first decision of a process includes compiling the prediction.
+        decision_time_s=float(np.median(seconds)),
+        predictions=len(errors),
+        predictions_within_1cm=int(np.sum(np.asarray(errors) <= PREDICTION_TOLERANCE)),
+        shield_vetoes=vetoes,
+        shield_none_clear=none_clear,
+    )
+
+
+RUNNERS = {
+    "astar_lowlevel": run_astar_lowlevel,
+    "global_rl": run_global,
+    "global_shielded": run_global_shielded,
+    "mjx_lookahead": run_lookahead,
+}

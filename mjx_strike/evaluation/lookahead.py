@@ -246,23 +246,9 @@ class Lookahead:
 
     def physics_samples(self, scene: Scene, strike_number: int):
         """The scene's object parameters [K] with friction and masses drawn from the training
-        ranges, from a seed of the planner's seed, the scene's name and the strike's number."""
-        params, _, _ = scene_to_params(scene, self.evaluation.defaults)
-        params = _padded_to_slots(params)
-        digest = hashlib.sha256(f"{self.config.seed}/{scene.name}/{strike_number}".encode()).digest()
-        rng = np.random.default_rng(int.from_bytes(digest[:8], "little"))
-        k, m = self.config.physics_samples, model_lib.NUM_OBSTACLE_SLOTS
-        cfg = self.env_config
-
-        def draw(bounds, shape=()):
-            return rng.uniform(bounds[0], bounds[1], (k, *shape)).astype(np.float32)
-
-        batched = jax.tree.map(lambda leaf: np.repeat(np.asarray(leaf)[None], k, 0), params)
-        return batched.replace(
-            friction=draw(cfg.friction_range),
-            target_mass=draw(cfg.target_mass_range),
-            obstacle_mass=draw(cfg.obstacle_mass_range, (m,)),
-        )
+        ranges (:func:`drawn_physics` under the planner's seed)."""
+        return drawn_physics(scene, self.evaluation, self.env_config, self.config.physics_samples,
+                             self.config.seed, strike_number)
 
     def guide(self, scene: Scene) -> np.ndarray:
         """The A* path [GUIDE_POINTS, 2] of the scene as written (the planner's settings of the
@@ -307,13 +293,11 @@ class Lookahead:
         began = time.perf_counter()
         lengths = np.linalg.norm(np.diff(guide, axis=0), axis=1)
         sequences = self.sequences(self.first_strikes(target, scene.goal[2], guide, lengths))
-        slots = np.zeros((model_lib.NUM_OBSTACLE_SLOTS, 3), np.float32)
-        slots[: len(obstacles)] = obstacles
         scores, disturbance, first_xy = self._scores(
             jnp.asarray(sequences),
             self.physics_samples(scene, strike_number),
             jnp.asarray(target, jnp.float32),
-            jnp.asarray(slots),
+            jnp.asarray(obstacle_slots(obstacles)),
             jnp.asarray(scene.goal, jnp.float32),
             jnp.asarray(guide, jnp.float32),
             jnp.asarray(lengths, jnp.float32),
@@ -355,6 +339,37 @@ class Decision:
     predicted_xy: np.ndarray  # [2] the best sequence's target position after its first strike
     seconds: float
     stalled: bool  # no sequence scored above zero (module docstring)
+
+
+def drawn_physics(scene: Scene, evaluation: EvaluationConfig, env_config: EnvConfig, samples: int, seed: int,
+                  strike_number: int) -> model_lib.ObjectParams:
+    """The scene's object parameters, every obstacle slot of the global model filled, with a
+    leading axis of ``samples`` draws of friction and masses from ``env_config``'s training ranges:
+    a planner knows the objects' sizes and poses, not their physics. The draws come from a seed of
+    ``seed``, the scene's name and the strike's number, so that every decision repeats."""
+    params, _, _ = scene_to_params(scene, evaluation.defaults)
+    params = _padded_to_slots(params)
+    digest = hashlib.sha256(f"{seed}/{scene.name}/{strike_number}".encode()).digest()
+    rng = np.random.default_rng(int.from_bytes(digest[:8], "little"))
+    m = model_lib.NUM_OBSTACLE_SLOTS
+
+    def draw(bounds, shape=()):
+        return rng.uniform(bounds[0], bounds[1], (samples, *shape)).astype(np.float32)
+
+    batched = jax.tree.map(lambda leaf: np.repeat(np.asarray(leaf)[None], samples, 0), params)
+    return batched.replace(
+        friction=draw(env_config.friction_range),
+        target_mass=draw(env_config.target_mass_range),
+        obstacle_mass=draw(env_config.obstacle_mass_range, (m,)),
+    )
+
+
+def obstacle_slots(obstacles) -> np.ndarray:
+    """The obstacle poses [K, 3] in every obstacle slot of the global model [M, 3], the unused
+    slots (absent obstacles, :func:`drawn_physics`) at the origin."""
+    slots = np.zeros((model_lib.NUM_OBSTACLE_SLOTS, 3), np.float32)
+    slots[: len(obstacles)] = obstacles
+    return slots
 
 
 def _padded_to_slots(params: model_lib.ObjectParams) -> model_lib.ObjectParams:

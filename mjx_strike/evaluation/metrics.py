@@ -31,7 +31,8 @@ from mjx_strike.core.rules import COLLISION_FREE_THRESHOLD
 PAPER_TABLE_I = {
     "global_rl": {"success_rate": 0.625, "avg_apd": 53.07e-3, "avg_aad": 0.53},
     "astar_lowlevel": {"success_rate": 1.0, "avg_apd": 6.06e-3, "avg_aad": 0.49},
-    # The paper has no such framework.
+    # The paper has no such frameworks.
+    "global_shielded": None,
     "mjx_lookahead": None,
 }
 

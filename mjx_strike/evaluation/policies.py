@@ -22,8 +22,10 @@ import numpy as np
 
 from mjx_strike.agent import checkpoint, networks
 from mjx_strike.core.strike import nearest_action
-from mjx_strike.evaluation.frameworks import FRAMEWORK_AGENTS, FRAMEWORKS
+from mjx_strike.evaluation.config import EvaluationConfig
+from mjx_strike.evaluation.frameworks import FRAMEWORK_AGENTS, FRAMEWORK_LABELS, FRAMEWORKS
 from mjx_strike.evaluation.lookahead import Lookahead, decision_budget_note
+from mjx_strike.evaluation.shield import Shield, ShieldConfig, shield_note
 
 
 def scripted_lowlevel_policy(obs) -> int:
@@ -88,12 +90,19 @@ def load_policy(checkpoint_path, agent: str) -> QPolicy:
 
 
 def framework_policies(
-    frameworks, checkpoints: dict, scripted: bool = False, lookahead: Lookahead | None = None
+    frameworks,
+    checkpoints: dict,
+    scripted: bool = False,
+    lookahead: Lookahead | None = None,
+    shield: ShieldConfig = ShieldConfig(),
+    evaluation: EvaluationConfig = EvaluationConfig(),
 ) -> tuple[dict, list[str]]:
     """({framework: policy}, notes) for the ``frameworks`` asked for, in the order of
     ``FRAMEWORKS``: each learned one loaded from its file in ``checkpoints`` ({framework: path}),
     or with ``scripted`` the scripted striker for A* and nothing for global RL (it has no
-    stand-in); ``mjx_lookahead`` plays the ``lookahead`` planner (it learns nothing).
+    stand-in); ``global_shielded`` is its global agent inside a shield of the settings ``shield``
+    for episodes run under ``evaluation``; ``mjx_lookahead`` plays the ``lookahead`` planner (it
+    learns nothing).
 
     Raises ``checkpoint.CheckpointError`` naming a file that is missing or does not fit, and
     ValueError when nothing is left to run.
@@ -107,20 +116,31 @@ def framework_policies(
             notes.append(f"MJX lookahead: {decision_budget_note(lookahead.config)}")
         elif not scripted:
             chosen[framework] = load_policy(checkpoints[framework], FRAMEWORK_AGENTS[framework])
+            if framework == "global_shielded":
+                chosen[framework] = Shield(chosen[framework], shield, evaluation)
+                notes.append(shield_note(shield))
         elif framework == "astar_lowlevel":
             chosen[framework] = scripted_lowlevel_policy
             notes.append("A* + low-level RL runs with the scripted striker (--policy scripted), not a trained one")
         else:
-            notes.append("global RL skipped: it has no scripted stand-in (--policy scripted)")
+            notes.append(f"{FRAMEWORK_LABELS[framework]} skipped: it has no scripted stand-in (--policy scripted)")
     if not chosen:
         raise ValueError("nothing to run: " + "; ".join(notes))
     return chosen, notes
 
 
-def policy_identity(framework: str, checkpoints: dict, scripted: bool, lookahead: Lookahead | None = None) -> str:
+def policy_identity(
+    framework: str,
+    checkpoints: dict,
+    scripted: bool,
+    lookahead: Lookahead | None = None,
+    shield: ShieldConfig = ShieldConfig(),
+) -> str:
     """What a framework's policy is, for telling runs apart: the lookahead planner's settings,
     "scripted", or the SHA-256 of its checkpoint file (the lookahead's too where the low-level
-    striker proposes its strikes)."""
+    striker proposes its strikes; the shield's settings beside the global agent's)."""
+    if framework == "global_shielded" and not scripted:
+        return f"{shield!r} {policy_identity('global_rl', {'global_rl': checkpoints[framework]}, scripted)}"
     if framework == "mjx_lookahead":
         if lookahead.config.proposer == "striker":
             return f"{lookahead.config!r} striker {policy_identity('astar_lowlevel', checkpoints, scripted)}"

@@ -105,6 +105,16 @@ def format_table(results: dict) -> str:
         "obstacle moved more than that; not executed: strikes per episode out of reach or onto an "
         "obstacle"
     )
+    if "global_shielded" in present:
+        s = frameworks["global_shielded"]
+        within = s["mean_predictions_within_1cm"] / max(s["mean_predictions"], 1e-12)
+        lines += [
+            "",
+            f"Global RL + shield: {s['mean_decision_time_s']:.2f} s per decision (episodes' medians); "
+            f"{s['mean_shield_vetoes']:.1f} of the agent's favourite strikes vetoed per episode, "
+            f"{s['mean_shield_none_clear']:.1f} decisions with no candidate clear; the played strike's prediction put "
+            f"the target within 1 cm of where the arm's did in {100 * within:.0f}% of strikes",
+        ]
     if "mjx_lookahead" in present:
         s = frameworks["mjx_lookahead"]
         within = s["mean_predictions_within_1cm"] / max(s["mean_predictions"], 1e-12)

@@ -1,0 +1,142 @@
+"""The shielded global agent (``evaluation.shield``) on the CPU: it vetoes a favourite strike that
+would shove an obstacle, plays the agent's own choice where nothing is in the way, repeats its
+decisions for a seed, and runs through the evaluation's runner and report."""
+
+import pickle
+
+import numpy as np
+import pytest
+
+from mjx_strike import evaluate as evaluate_cli
+from mjx_strike.envs.mujoco_twin import MujocoStrikeEnv
+from mjx_strike.evaluation import report, runner
+from mjx_strike.evaluation.config import EvaluationConfig
+from mjx_strike.evaluation.policies import load_policy
+from mjx_strike.evaluation.shield import Shield, ShieldConfig
+from mjx_strike.scene import io as scene_io
+from mjx_strike.scene.schema import Obstacle, Scene
+
+SHIPPED = scene_io.load_scenes("scenes/paper12.json")
+# s02: the straight path to the goal is free.
+EASY = next(scene for scene in SHIPPED if scene.name == "s02")
+# A cuboid 1 cm beyond the target's +x face: strike 0 (along +x) shoves it, strike 4 (along +y)
+# pushes the target past it.
+CRAMPED = Scene(
+    "cramped",
+    (0.08, 0.08, 0.03),
+    (0.0, 0.0, 0.0),
+    (0.0, 0.2, 0.0),
+    (Obstacle("cuboid", (0.06, 0.06, 0.04), (0.08, 0.0, 0.0)), Obstacle("cylinder", (0.02, 0.04), (-0.15, -0.15, 0.0))),
+)
+
+# A target 5 cm inside the table's +x edge, nothing near it: strike 0 (along +x) pushes it to the
+# rim or over, strike 8 (along -x) back towards the goal.
+AT_THE_EDGE = Scene(
+    "edge",
+    (0.08, 0.08, 0.03),
+    (0.20, 0.0, 0.0),
+    (0.0, 0.0, 0.0),
+    (Obstacle("cylinder", (0.02, 0.04), (-0.15, -0.15, 0.0)), Obstacle("cylinder", (0.02, 0.04), (-0.15, 0.15, 0.0))),
+)
+
+
+class FixedRanking:
+    """A global agent that ranks its strikes in a fixed order, whatever it sees."""
+
+    def __init__(self, ranked):
+        self.ranked = list(ranked)
+
+    def ranked_actions(self, obs):
+        return self.ranked
+
+    def __call__(self, obs):
+        return self.ranked[0]
+
+
+@pytest.fixture(scope="module")
+def shield():
+    return Shield(load_policy("checkpoints/global.msgpack", "global"), ShieldConfig(candidates=4, seed=3))
+
+
+def poses(scene):
+    return np.asarray(scene.target_pose), np.array([obstacle.pose for obstacle in scene.obstacles])
+
+
+def test_a_favourite_strike_into_an_obstacle_is_vetoed_within_the_episodes_budget(shield):
+    agent = shield.agent
+    shield.agent = FixedRanking([0, 4, *range(5, 16), 1, 2, 3])
+    try:
+        decision = shield.decide(CRAMPED, None, *poses(CRAMPED), poses(CRAMPED)[1], strike_number=1)
+    finally:
+        shield.agent = agent
+    assert decision.vetoed and decision.ranked[0] == 4
+    # Strike 0 comes after the clear candidates; the strikes not simulated keep the agent's order.
+    assert decision.ranked.index(0) >= decision.clear >= 1
+    assert sorted(decision.ranked[:4]) == [0, 4, 5, 6] and decision.ranked[4:] == [*range(7, 16), 1, 2, 3]
+    # Strike 4 pushes the target along +y.
+    assert decision.predicted_xy[1] > CRAMPED.target_pose[1] + 0.02
+
+    # The budget is the episode's: with the cuboid already 1 cm from where it began, no strike is
+    # clear, and the candidates go least disturbing first, so the shove comes after the others.
+    target, obstacles = poses(CRAMPED)
+    began = obstacles - [[0.01, 0.0, 0.0], [0.0, 0.0, 0.0]]
+    shield.agent = FixedRanking([0, 4, *range(5, 16), 1, 2, 3])
+    try:
+        spent = shield.decide(CRAMPED, None, target, obstacles, began, strike_number=1)
+    finally:
+        shield.agent = agent
+    assert spent.clear == 0 and spent.vetoed and spent.ranked[0] == 4
+    assert spent.ranked.index(0) > spent.ranked.index(4)
+
+
+def test_a_favourite_strike_towards_the_edge_is_vetoed(shield):
+    agent = shield.agent
+    shield.agent = FixedRanking([0, 8, *range(1, 8), *range(9, 16)])
+    try:
+        decision = shield.decide(AT_THE_EDGE, None, *poses(AT_THE_EDGE), poses(AT_THE_EDGE)[1], strike_number=1)
+    finally:
+        shield.agent = agent
+    assert decision.vetoed and decision.ranked[0] == 8
+    assert decision.predicted_xy[0] < AT_THE_EDGE.target_pose[0] - 0.02
+
+
+def test_decisions_repeat_for_a_seed_and_survive_pickling(shield):
+    obs = MujocoStrikeEnv(EASY, EvaluationConfig().env_config("global")).observe()
+    first = shield.decide(EASY, obs, *poses(EASY), poses(EASY)[1], strike_number=1)
+    # Worker processes get the agent and the settings with the shield.
+    again = pickle.loads(pickle.dumps(shield)).decide(EASY, obs, *poses(EASY), poses(EASY)[1], strike_number=1)
+    assert first.ranked == again.ranked and first.clear == again.clear
+    np.testing.assert_allclose(first.predicted_xy, again.predicted_xy, atol=1e-6)
+    # Nothing in the way: the agent's own favourite is played.
+    assert not first.vetoed and first.ranked[0] == shield.agent.ranked_actions(obs)[0]
+
+
+def test_the_shielded_agent_reaches_an_easy_goal_through_the_runner_and_report(shield):
+    results = runner.evaluate([EASY], {"global_shielded": shield}, EvaluationConfig(), progress=False)
+    summary = results["frameworks"]["global_shielded"]
+    (record,) = summary["per_scene"][0]["replicas"]
+    assert record["success"], record["reason"]
+    assert record["max_obstacle_displacement"] <= 0.01
+    assert 1 <= record["predictions"] <= record["strikes"]
+    assert 0 <= record["predictions_within_1cm"] <= record["predictions"]
+    assert record["decision_time_s"] > 0 and record["shield_vetoes"] >= record["shield_none_clear"] >= 0
+    table = report.format_table(results)
+    assert "Global RL + shield" in table and "favourite strikes vetoed per episode" in table
+
+
+def test_a_shield_needs_an_agent_that_ranks_its_strikes():
+    with pytest.raises(ValueError, match="ranks its strikes"):
+        Shield(lambda obs: 0)
+
+
+@pytest.mark.parametrize("flags, message", [
+    (["--shield-candidates", "0"], "shield candidates must be in [1, 16], got 0"),
+    (["--shield-samples", "0"], "shield physics_samples must be >= 1"),
+    (["--shield-threshold", "-0.01"], "shield threshold must be a finite number > 0"),
+    (["--shield-edge-margin", "0.3"], "shield edge_margin must be in [0, 0.25) metres"),
+    (["--global-checkpoint", "missing.msgpack"], "--global-checkpoint"),
+])
+def test_evaluate_rejects_impossible_shield_settings(capsys, flags, message):
+    assert evaluate_cli.main(["--scenes", "1", "--frameworks", "global_shielded", *flags,
+                              "--json", "unused.json"]) == 2
+    assert message in capsys.readouterr().err
