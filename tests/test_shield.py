@@ -1,6 +1,7 @@
 """The shielded global agent (``evaluation.shield``) on the CPU: it vetoes a favourite strike that
-would shove an obstacle, plays the agent's own choice where nothing is in the way, repeats its
-decisions for a seed, and runs through the evaluation's runner and report."""
+would shove an obstacle or push the target towards the edge, plays the agent's own choice where
+nothing is in the way, repeats its decisions for a seed, and keeps the shipped agent off s07's
+obstacles through the evaluation's runner and report."""
 
 import pickle
 
@@ -55,7 +56,7 @@ class FixedRanking:
 
 @pytest.fixture(scope="module")
 def shield():
-    return Shield(load_policy("checkpoints/global.msgpack", "global"), ShieldConfig(candidates=4, seed=3))
+    return Shield(load_policy("checkpoints/global.msgpack", "global"), ShieldConfig())
 
 
 def poses(scene):
@@ -111,15 +112,19 @@ def test_decisions_repeat_for_a_seed_and_survive_pickling(shield):
     assert not first.vetoed and first.ranked[0] == shield.agent.ranked_actions(obs)[0]
 
 
-def test_the_shielded_agent_reaches_an_easy_goal_through_the_runner_and_report(shield):
-    results = runner.evaluate([EASY], {"global_shielded": shield}, EvaluationConfig(), progress=False)
+def test_the_shipped_agent_behind_the_shield_leaves_s07s_obstacles_in_place(shield):
+    # s07's goal sits next to an obstacle: without the shield the shipped agent moves it more than
+    # 1 cm in 7 of 8 replicas (README, Table I), behind it in none.
+    hard = next(scene for scene in SHIPPED if scene.name == "s07")
+    results = runner.evaluate([hard], {"global_shielded": shield}, EvaluationConfig(), progress=False, replicas=2)
     summary = results["frameworks"]["global_shielded"]
-    (record,) = summary["per_scene"][0]["replicas"]
-    assert record["success"], record["reason"]
-    assert record["max_obstacle_displacement"] <= 0.01
-    assert 1 <= record["predictions"] <= record["strikes"]
-    assert 0 <= record["predictions_within_1cm"] <= record["predictions"]
-    assert record["decision_time_s"] > 0 and record["shield_vetoes"] >= record["shield_none_clear"] >= 0
+    for record in summary["per_scene"][0]["replicas"]:
+        assert record["success"], record["reason"]
+        assert record["max_obstacle_displacement"] <= 0.01
+        assert 1 <= record["predictions"] <= record["strikes"]
+        assert 0 <= record["predictions_within_1cm"] <= record["predictions"]
+        assert record["decision_time_s"] > 0 and record["shield_vetoes"] >= 0 and record["shield_none_clear"] >= 0
+    assert summary["collision_free_success_rate"] == 1.0
     table = report.format_table(results)
     assert "Global RL + shield" in table and "favourite strikes vetoed per episode" in table
 
