@@ -1,5 +1,5 @@
 """``global_shielded``: the global agent with a shield that simulates its favourite strikes in MJX
-and vetoes those predicted to disturb an obstacle.
+and vetoes those predicted to disturb an obstacle or to bring the target near the table's edge.
 
 At every strike the global agent ranks its 16 strikes by Q-value, as in ``global_rl``. Its
 ``candidates`` best run from the current poses of the target and the obstacles in one batched MJX
@@ -19,7 +19,7 @@ draw), and the strikes not simulated follow in the agent's order for the evaluat
 executable fallback.
 
 Unlike ``mjx_lookahead`` the shield follows no A* path and scores no progress: it changes the
-agent's choice only where a collision is predicted. Its predictions are the tip model's, so they
+agent's choice only where a collision or the edge is predicted. Its predictions are the tip model's, so they
 err by the MJX-to-arm gap and by the drawn physics (README, parity); each decision records the
 played strike's predicted target position, which the episode compares with the arm's.
 """
