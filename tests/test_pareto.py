@@ -51,6 +51,19 @@ def test_the_tool_draws_the_figure_and_prints_the_table(tmp_path):
     assert rows["penalty 100"].rstrip().endswith("yes") and rows["penalty 1000"].rstrip().endswith("yes")
 
 
+def test_a_shielded_agents_results_give_its_point_beside_the_agent_alone(tmp_path):
+    alone = results_file(tmp_path / "alone.json", 0.9, 0.7, 0.008)
+    shielded = results_file(tmp_path / "shielded.json", 0.92, 0.89, 0.0026, framework="global_shielded")
+    points = pareto.read_points(f"alone={alone}") + pareto.read_points(f"shielded={shielded}")
+    assert [(p["label"], p["collision_free"]) for p in points] == [("alone", 0.7), ("shielded", 0.89)]
+    # A file with both takes the agent alone unless asked for the other.
+    both = json.loads(alone.read_text())
+    both["frameworks"]["global_shielded"] = json.loads(shielded.read_text())["frameworks"]["global_shielded"]
+    (tmp_path / "both.json").write_text(json.dumps(both))
+    assert pareto.read_points(f"both={tmp_path / 'both.json'}")[0]["collision_free"] == 0.7
+    assert pareto.read_points(f"both={tmp_path / 'both.json'}", "global_shielded")[0]["collision_free"] == 0.89
+
+
 def selection_file(path, rows, scenes=("r01", "r02"), replicas=2, chosen=None):
     """A select_snapshot.py table of global snapshots, ``rows`` (strikes, success, collision-free, APD)."""
     snapshots = []
@@ -80,7 +93,7 @@ def test_a_selection_table_gives_a_point_per_validated_snapshot(tmp_path, capsys
 
 @pytest.mark.parametrize("problem, message", [
     ("other scenes", "points must share their scenes"),
-    ("no global figures", "no global_rl figures"),
+    ("no global figures", "no global_rl or global_shielded figures"),
     ("no label", "expected LABEL=RESULTS.json"),
     ("same label", "labels repeat"),
     ("older selection", "names no scenes"),

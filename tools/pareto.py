@@ -1,7 +1,8 @@
 """The global agent's success against its disturbance, one point per trained policy (a Pareto plot).
 
-Each point is one ``evaluate.py --json`` results file of a global policy (the ``global_rl``
-framework), labelled on the command line, for instance one per collision penalty tried:
+Each point is one ``evaluate.py --json`` results file of a global policy (its ``global_rl``
+figures, or where it has none its ``global_shielded`` ones: the same network behind the MJX
+shield), labelled on the command line, for instance one per collision penalty tried:
 
     python tools/pareto.py --out docs/pareto_global.png \\
         "penalty 100=runs/val/p100.json" "penalty 1000=runs/val/p1000.json"
@@ -38,7 +39,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from mjx_strike.evaluation.report import format_interval  # noqa: E402
 from mjx_strike.files import atomic_path, check_writable  # noqa: E402
 
-FRAMEWORK = "global_rl"
+# The frameworks whose policy is a global agent, in the order a results file's figures are taken.
+GLOBAL_FRAMEWORKS = ("global_rl", "global_shielded")
 
 
 class PointError(ValueError):
@@ -62,9 +64,10 @@ def _point(label: str, path: str, scenes, replicas, partial, figures: dict) -> d
     }
 
 
-def read_points(spec: str, framework: str = FRAMEWORK) -> list[dict]:
-    """The figures of ``framework`` in the file of ``spec`` (``LABEL=PATH``): one point for an
-    ``evaluate.py`` results file, one per validated snapshot for a ``select_snapshot.py`` table."""
+def read_points(spec: str, framework: str | None = None) -> list[dict]:
+    """The figures of ``framework`` (None: the first of ``GLOBAL_FRAMEWORKS`` the file holds) in
+    the file of ``spec`` (``LABEL=PATH``): one point for an ``evaluate.py`` results file, one per
+    validated snapshot for a ``select_snapshot.py`` table."""
     label, separator, path = spec.partition("=")
     if not separator or not label or not path:
         raise PointError(f"{spec!r}: expected LABEL=RESULTS.json")
@@ -74,9 +77,15 @@ def read_points(spec: str, framework: str = FRAMEWORK) -> list[dict]:
         raise PointError(f"{path}: not a readable results file: {error}") from error
     try:
         if "snapshots" not in results:
+            if framework is None:
+                held = [f for f in GLOBAL_FRAMEWORKS if f in results["frameworks"]]
+                if not held:
+                    raise PointError(f"{path}: no {' or '.join(GLOBAL_FRAMEWORKS)} figures in it")
+                framework = held[0]
             figures = results["frameworks"][framework]
             scenes = [scene["name"] for scene in results["scenes"]]
             return [_point(label, path, scenes, results["num_replicas"], results.get("partial", False), figures)]
+        framework = framework or GLOBAL_FRAMEWORKS[0]
         if results["framework"] != framework:
             raise PointError(f"{path}: a selection of {results['framework']} snapshots, not of {framework}")
         if "scenes" not in results:
@@ -189,7 +198,8 @@ def main(argv=None) -> int:
     parser.add_argument("points", nargs="+", metavar="LABEL=RESULTS.json",
                         help="one evaluate.py results file of a global policy, with its label")
     parser.add_argument("--out", type=Path, required=True, help="the figure to write (PNG)")
-    parser.add_argument("--framework", default=FRAMEWORK, help=f"framework key in the files (default {FRAMEWORK})")
+    parser.add_argument("--framework", help="framework key in the files (default: each file's first of "
+                        f"{', '.join(GLOBAL_FRAMEWORKS)})")
     parser.add_argument("--target-success", type=float, default=0.9, help="dashed line (default 0.9)")
     parser.add_argument("--target-collision-free", type=float, default=0.75, help="dashed line (default 0.75)")
     parser.add_argument("--target-apd", type=float, default=20e-3, help="dashed line (default 0.020)")
