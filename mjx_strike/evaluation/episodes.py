@@ -221,33 +221,19 @@ class _RankedStrikes:
         return self._ranked[0]
 
 
-def run_lookahead(
-    scene: Scene,
-    planner: Lookahead,
-    config: EvaluationConfig = EvaluationConfig(),
-    frame_hook: FrameHook | None = None,
-) -> dict:
-    """One episode of the MJX lookahead planner: strikes until success, out of bounds, a strike
-    that cannot be executed, or the global agent's strike limit. Records how long a decision
-    took (the median over the episode's), how far the predicted target position after the
-    chosen strike (the best sequence's first) lay from the arm's, and how many decisions stalled
-    (``lookahead`` module docstring)."""
-    env = MujocoStrikeEnv(scene, config.env_config("global"), config.defaults, frame_hook=frame_hook)
-    episode = _Episode(scene, env, config)
-    guide = planner.guide(scene)
-    seconds, errors, stalled = [], [], 0
-    detoured_at = None
+def _play_simulated_decisions(episode: _Episode, config: EvaluationConfig, decide) -> tuple[str, dict]:
+    """The strikes of a planner that simulates its strikes before making one, until success, out
+    of bounds, a strike that cannot be executed, or the global agent's strike limit.
+    ``decide(number, target, obstacles)`` makes each decision from the current poses: its strikes
+    ``ranked`` best first, the ``seconds`` it took and the first one's ``predicted_xy``. Returns
+    why the episode ended and the record's fields on decisions: how long one took (the median over
+    the episode's) and how often the played strike's predicted target position came within
+    ``PREDICTION_TOLERANCE`` of the arm's."""
+    seconds, errors = [], []
     reason = f"goal not reached in {config.global_max_strikes} strikes"
     for number in range(1, config.global_max_strikes + 1):
-        target, obstacles = env.object_poses()
-        decision = planner.decide(scene, guide, target, obstacles, number)
-        stalled += decision.stalled
-        if decision.stalled and planner.config.detour_when_stalled and detoured_at is None:
-            detoured_at = number
-            guide = planner.detour(scene, target, obstacles)
-            spent = decision.seconds
-            decision = planner.decide(scene, guide, target, obstacles, number)
-            decision = dataclasses.replace(decision, seconds=spent + decision.seconds)
+        target, obstacles = episode.env.object_poses()
+        decision = decide(number, target, obstacles)
         seconds.append(decision.seconds)
         outcome = episode.strike(_RankedStrikes(decision.ranked), None)
         if outcome.executed and outcome.action == decision.ranked[0]:
@@ -256,13 +242,45 @@ def run_lookahead(
         if stop or outcome.success:
             reason = stop or ""
             break
+    return reason, {
+        # The median: the first decision of a process includes compiling the simulation.
+        "decision_time_s": float(np.median(seconds)),
+        "predictions": len(errors),
+        "predictions_within_1cm": int(np.sum(np.asarray(errors) <= PREDICTION_TOLERANCE)),
+    }
+
+
+def run_lookahead(
+    scene: Scene,
+    planner: Lookahead,
+    config: EvaluationConfig = EvaluationConfig(),
+    frame_hook: FrameHook | None = None,
+) -> dict:
+    """One episode of the MJX lookahead planner (:func:`_play_simulated_decisions`). Records, beside
+    its decisions' times and predictions, how many decisions stalled and whether the episode
+    detoured (``lookahead`` module docstring)."""
+    env = MujocoStrikeEnv(scene, config.env_config("global"), config.defaults, frame_hook=frame_hook)
+    episode = _Episode(scene, env, config)
+    guide = planner.guide(scene)
+    stalled, detoured_at = 0, None
+
+    def decide(number, target, obstacles):
+        nonlocal guide, stalled, detoured_at
+        decision = planner.decide(scene, guide, target, obstacles, number)
+        stalled += decision.stalled
+        if decision.stalled and planner.config.detour_when_stalled and detoured_at is None:
+            detoured_at = number
+            guide = planner.detour(scene, target, obstacles)
+            spent = decision.seconds
+            decision = planner.decide(scene, guide, target, obstacles, number)
+            decision = dataclasses.replace(decision, seconds=spent + decision.seconds)
+        return decision
+
+    reason, decisions = _play_simulated_decisions(episode, config, decide)
     return episode.record(
         "mjx_lookahead",
         reason,
-        # The median: the first decision of a process includes compiling the rollout.
-        decision_time_s=float(np.median(seconds)),
-        predictions=len(errors),
-        predictions_within_1cm=int(np.sum(np.asarray(errors) <= PREDICTION_TOLERANCE)),
+        **decisions,
         stalled_strikes=stalled,
         # 1 where a stalled decision switched the guide to the detour (lookahead module docstring): a
         # number, which summaries average, beside the strike it happened at (None without a detour).
@@ -272,47 +290,32 @@ def run_lookahead(
     )
 
 
-# How close a predicted target position must come to the arm's to count as right (metres).
-PREDICTION_TOLERANCE = 0.01
-
 def run_global_shielded(
     scene: Scene,
     shield: Shield,
     config: EvaluationConfig = EvaluationConfig(),
     frame_hook: FrameHook | None = None,
 ) -> dict:
-    """One episode of the shielded global agent, ended as the global agent's is. Records how
-    often the shield replaced the agent's favourite strike (vetoes) and found none of its
-    candidates clear, how long a decision took (the median over the episode's), and how far the
-    played strike's predicted target position lay from the arm's (``shield`` module docstring)."""
+    """One episode of the shielded global agent (:func:`_play_simulated_decisions`). Records, beside
+    its decisions' times and predictions, how often the shield replaced the agent's favourite
+    strike (vetoes) and found none of its candidates clear (``shield`` module docstring)."""
     env = MujocoStrikeEnv(scene, config.env_config("global"), config.defaults, frame_hook=frame_hook)
     episode = _Episode(scene, env, config)
-    seconds, errors, vetoes, none_clear = [], [], 0, 0
-    reason = f"goal not reached in {config.global_max_strikes} strikes"
-    for number in range(1, config.global_max_strikes + 1):
-        target, obstacles = env.object_poses()
+    vetoes = none_clear = 0
+
+    def decide(number, target, obstacles):
+        nonlocal vetoes, none_clear
         decision = shield.decide(scene, env.observe(), target, obstacles, episode.start_obstacles, number)
-        seconds.append(decision.seconds)
         vetoes += decision.vetoed
         none_clear += decision.clear == 0
-        outcome = episode.strike(_RankedStrikes(decision.ranked), None)
-        if outcome.executed and outcome.action == decision.ranked[0]:
-            errors.append(float(np.linalg.norm(outcome.target_pose[:2] - decision.predicted_xy)))
-        stop = _stop_reason(outcome, number)
-        if stop or outcome.success:
-            reason = stop or ""
-            break
-    return episode.record(
-        "global_shielded",
-        reason,
-        # The median: the first decision of a process includes compiling the prediction.
-        decision_time_s=float(np.median(seconds)),
-        predictions=len(errors),
-        predictions_within_1cm=int(np.sum(np.asarray(errors) <= PREDICTION_TOLERANCE)),
-        shield_vetoes=vetoes,
-        shield_none_clear=none_clear,
-    )
+        return decision
 
+    reason, decisions = _play_simulated_decisions(episode, config, decide)
+    return episode.record("global_shielded", reason, **decisions, shield_vetoes=vetoes, shield_none_clear=none_clear)
+
+
+# How close a predicted target position must come to the arm's to count as right (metres).
+PREDICTION_TOLERANCE = 0.01
 
 RUNNERS = {
     "astar_lowlevel": run_astar_lowlevel,
