@@ -134,6 +134,10 @@ def test_a_shield_needs_an_agent_that_ranks_its_strikes():
         Shield(lambda obs: 0)
 
 
+def test_the_command_lines_defaults_are_the_shields_own():
+    assert evaluate_cli.shield_config(evaluate_cli.parse_args([])) == ShieldConfig()
+
+
 @pytest.mark.parametrize("flags, message", [
     (["--shield-candidates", "0"], "shield candidates must be in [1, 16], got 0"),
     (["--shield-samples", "0"], "shield physics_samples must be >= 1"),

@@ -79,7 +79,7 @@ class ShieldDecision:
     ranked: list[int]  # every strike, the one to play first
     vetoed: bool  # the agent's favourite was not ranked first
     clear: int  # candidates predicted clear
-    predicted_xy: np.ndarray | None  # [2] where the first-ranked strike was predicted to leave the target
+    predicted_xy: np.ndarray  # [2] where the first-ranked strike was predicted to leave the target
     seconds: float
 
 
