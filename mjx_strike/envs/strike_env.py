@@ -380,6 +380,14 @@ class StrikeTask:
         obstacles = jnp.stack([pose(a) for a in idx.obstacle_qpos]) if idx.obstacle_qpos else jnp.zeros((0, 3))
         return target, obstacles
 
+    def diverged(self, data):
+        """Whether the physics blew up (``sim.model.physics_diverged``: non-finite, or finite far
+        beyond any real motion); the environment's step and the planners that simulate strikes
+        all judge a strike by this."""
+        target, obstacles = self.object_poses(data)
+        object_xy = jnp.concatenate([target[None, :2], obstacles[:, :2]])
+        return model_lib.physics_diverged(data.qpos, data.qvel, object_xy)
+
     def strike_commands(self, params, data, action):
         """Decode one strike into physics inputs: ``(data, ctrls [substeps, nu], plan, blocked)``.
 
@@ -504,8 +512,7 @@ class StrikeTask:
         data, plan, blocked = self.run_strike(state.params, state.data, action)
         target, obstacles = self.object_poses(data)
 
-        object_xy = jnp.concatenate([target[None, :2], obstacles[:, :2]])
-        stable = ~model_lib.physics_diverged(data.qpos, data.qvel, object_xy)
+        stable = ~self.diverged(data)
         outcome = strike_outcome(
             cfg, before_target, target, data.qpos[self.index.target_qpos + 2],
             before_obstacles, obstacles, state.goal,

@@ -194,10 +194,10 @@ class Lookahead:
                 )
                 reward = outcome["reward"] + scale * progress
                 executed = plan.reachable & ~blocked
-                finite = jnp.all(jnp.isfinite(data.qpos))
+                stable = ~task.diverged(data)
                 # A first strike the arm cannot make is never chosen; a later one changes nothing.
                 reward = jnp.where(executed | (step > 0), reward, -jnp.inf)
-                reward = jnp.where(finite, reward, -jnp.inf)
+                reward = jnp.where(stable, reward, -jnp.inf)
                 score = score + jnp.where(alive, reward, 0.0)
                 disturbance = disturbance + jnp.where(alive, outcome["obstacle_penalty"], 0.0)
                 alive = alive & ~(outcome["success"] | outcome["out_of_bounds"])

@@ -107,22 +107,18 @@ def format_table(results: dict) -> str:
     )
     if "global_shielded" in present:
         s = frameworks["global_shielded"]
-        within = s["mean_predictions_within_1cm"] / max(s["mean_predictions"], 1e-12)
         lines += [
             "",
-            f"Global RL + shield: {s['mean_decision_time_s']:.2f} s per decision (episodes' medians); "
-            f"{s['mean_shield_vetoes']:.1f} of the agent's favourite strikes vetoed per episode, "
-            f"{s['mean_shield_none_clear']:.1f} decisions with no candidate clear; the played strike's prediction put "
-            f"the target within 1 cm of where the arm's did in {100 * within:.0f}% of strikes",
+            f"Global RL + shield: {_decision_time(s)}; {s['mean_shield_vetoes']:.1f} of the agent's favourite "
+            f"strikes vetoed per episode, {s['mean_shield_none_clear']:.1f} decisions with no candidate clear; the "
+            f"played strike's prediction {_predictions_within_1cm(s)}",
         ]
     if "mjx_lookahead" in present:
         s = frameworks["mjx_lookahead"]
-        within = s["mean_predictions_within_1cm"] / max(s["mean_predictions"], 1e-12)
         lines += [
             "",
-            f"MJX lookahead: {s['mean_decision_time_s']:.2f} s per decision (episodes' medians); the best "
-            f"sequence's predicted first strike put the target within 1 cm of where the arm's did in "
-            f"{100 * within:.0f}% of strikes",
+            f"MJX lookahead: {_decision_time(s)}; the best sequence's predicted first strike "
+            f"{_predictions_within_1cm(s)}",
         ]
         if "mean_stalled_strikes" in s:
             lines.append(
@@ -145,6 +141,16 @@ def format_table(results: dict) -> str:
     return "\n".join(lines).lstrip("\n")
 
 
+
+
+def _decision_time(summary: dict) -> str:
+    return f"{summary['mean_decision_time_s']:.2f} s per decision (episodes' medians)"
+
+
+def _predictions_within_1cm(summary: dict) -> str:
+    """How often a planner's prediction of the strike it made came true, as the report words it."""
+    within = summary["mean_predictions_within_1cm"] / max(summary["mean_predictions"], 1e-12)
+    return f"put the target within 1 cm of where the arm's did in {100 * within:.0f}% of strikes"
 
 
 def write_json(path, results: dict) -> None:

@@ -6,7 +6,7 @@ At every strike the global agent ranks its 16 strikes by Q-value, as in ``global
 rollout of the global task's tip model, each under ``physics_samples`` draws of friction and
 masses from the training ranges (sizes and poses are known, the physics is not:
 ``lookahead.drawn_physics``). A strike is *clear* where, under every draw, it can be made (in
-reach, not onto an obstacle, finite physics), leaves the target's centre at least
+reach, not onto an obstacle, physics that does not blow up), leaves the target's centre at least
 ``edge_margin`` inside the table's edge (the prediction errs by about a centimetre, and a target
 predicted to stop at the rim falls off it often enough), and leaves every obstacle within
 ``threshold`` of where it stood when the episode began: the budget is the episode's, since
@@ -128,7 +128,7 @@ class Shield:
             moved = jnp.max(jnp.where(present, outcome["obstacle_moved"], 0.0))
             from_start = jnp.linalg.norm(after_obstacles[:, :2] - start_obstacles[:, :2], axis=-1)
             from_start = jnp.max(jnp.where(present, from_start, 0.0))
-            playable = plan.reachable & ~blocked & jnp.all(jnp.isfinite(data.qpos))
+            playable = plan.reachable & ~blocked & ~task.diverged(data)
             inside = jnp.all(jnp.abs(after_target[:2]) <= TABLE_HALF_EXTENT - self.config.edge_margin)
             inside = inside & ~outcome["out_of_bounds"]
             return playable, moved, from_start, inside, after_target[:2]
