@@ -1,4 +1,4 @@
-"""Train the low-level or the global striker with jitted double DQN on MJX.
+"""Train the low-level or the global striker with jitted double DQN (or PQN) on MJX.
 
     python train.py --agent lowlevel --num-envs 2048 --out runs/lowlevel
     python train.py --agent global --out runs/global

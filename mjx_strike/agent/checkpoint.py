@@ -381,7 +381,8 @@ def read_policy(path) -> dict:
 
 def load_policy_variables(path, expected_agent: str) -> dict:
     """The network variables stored in the policy file ``path``, checked to be ``expected_agent``'s
-    and to have exactly the shapes of ``networks.init_network(expected_agent, ...)``.
+    and to have exactly the shapes of ``networks.init_network(expected_agent, ...)`` with the
+    normalisation they hold (``networks.normalization_of``).
 
     Raises CheckpointError naming the file and what differs.
     """
@@ -390,6 +391,11 @@ def load_policy_variables(path, expected_agent: str) -> dict:
     content = read_policy(path)
     if content["agent"] != expected_agent:
         raise CheckpointError(f"{path}: holds a {content['agent']!r} policy, expected {expected_agent!r}")
-    template = jax.eval_shape(lambda key: networks.init_network(expected_agent, key), jax.random.PRNGKey(0))
     variables = content["variables"]
+    normalization = networks.normalization_of(variables)
+    if normalization not in networks.allowed_normalizations(expected_agent):
+        normalization = None  # the default network's template names what does not fit
+    template = jax.eval_shape(
+        lambda key: networks.init_network(expected_agent, key, normalization), jax.random.PRNGKey(0)
+    )
     return unflatten_like(flatten_arrays(variables), template, path)

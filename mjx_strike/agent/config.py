@@ -8,7 +8,7 @@ import dataclasses
 import math
 
 from mjx_strike import flags, serialization
-from mjx_strike.agent import dqn, networks
+from mjx_strike.agent import dqn, networks, pqn
 from mjx_strike.core.tasks import GLOBAL, LOWLEVEL
 from mjx_strike.envs.config import EnvConfig
 
@@ -17,6 +17,10 @@ PAPER_BUDGET_STRIKES = {LOWLEVEL: 5350, GLOBAL: 183_000}
 
 # Evaluation metrics that can pick the shipped snapshot (the best value over the chunks wins).
 SELECT_METRICS = ("eval_success", "eval_collision_free_success")
+
+# Learning algorithms: the paper's double DQN with a replay buffer, and PQN (``agent.pqn``).
+DQN, PQN = "dqn", "pqn"
+ALGORITHMS = (DQN, PQN)
 
 # Matrix-product precisions a config may ask for the networks (``jax.default_matmul_precision``).
 MATMUL_PRECISIONS = ("default", "bfloat16", "tensorfloat32", "float32", "highest")
@@ -28,22 +32,31 @@ class TrainConfig:
 
     ``dqn.epsilon_decay_steps`` counts training strikes. ``iterations_per_chunk`` times
     ``strikes_per_iteration`` must cover ``env.max_strikes``, so that every evaluation episode
-    ends inside the chunk that evaluates it. The environments observe no height map
+    ends inside the chunk that evaluates it. ``algorithm`` "dqn" learns from the replay buffer
+    (``gradient_steps`` batches of ``dqn.batch_size`` per iteration, after ``learning_starts``);
+    "pqn" learns from each iteration's strikes alone (``pqn``'s epochs and minibatches), with
+    LayerNorm networks, and has no buffer. The environments observe no height map
     (``env.render_heightmap`` False): the replay buffer stores what maps are drawn from, and the
     maps are rendered where a network reads them. The networks may use faster matrix products
     than the physics, which needs full float32 (TF32 contact solves go wrong on GPUs).
     """
 
+    algorithm: str = flags.option(
+        DQN, "learning algorithm: the paper's double DQN with a replay buffer, or PQN, Q-learning from the "
+        "lambda-returns of each iteration's strikes without replay or target network (with its own defaults of "
+        "--strikes-per-iteration and --chunk-iterations; docs/training.md)", choices=ALGORITHMS,
+    )
     num_envs: int = flags.option(2048, "training environments stepped in one batch", check=flags.positive_integer)
     total_strikes: int = flags.option(200_000, "training strikes over all environments, rounded up to whole chunks",
                                       check=flags.positive_integer)
-    gradient_steps: int = flags.option(64, "gradient steps after each iteration", check=flags.positive_integer)
+    gradient_steps: int = flags.option(64, "DQN's gradient steps after each iteration", check=flags.positive_integer)
     strikes_per_iteration: int = flags.option(1, "strikes of every environment between updates",
                                               check=flags.positive_integer)
     iterations_per_chunk: int = flags.option(15, "iterations per jitted chunk (one evaluation each)",
                                              flag="chunk-iterations", check=flags.positive_integer)
-    buffer_size: int = flags.option(200_000, "replay buffer capacity in transitions", check=flags.positive_integer)
-    learning_starts: int = flags.option(4096, "training strikes before the first update",
+    buffer_size: int = flags.option(200_000, "DQN's replay buffer capacity in transitions",
+                                    check=flags.positive_integer)
+    learning_starts: int = flags.option(4096, "training strikes before DQN's first update",
                                         check=flags.non_negative_integer)
     eval_episodes: int = flags.option(256, "fixed evaluation episodes", check=flags.positive_integer)
     eval_seed: int = 20_240_917
@@ -57,11 +70,28 @@ class TrainConfig:
     devices: int = flags.option(1, "devices", check=flags.positive_integer, cli=False)
     env: EnvConfig = flags.nested(EnvConfig(render_heightmap=False))
     dqn: dqn.DQNConfig = flags.nested(dqn.DQNConfig())
+    pqn: pqn.PQNConfig = flags.nested(pqn.PQNConfig(), prefix="pqn-")
 
     @property
     def agent(self) -> str:
         """The agent trained: the environment's task."""
         return self.env.task
+
+    @property
+    def network_normalization(self) -> str:
+        """How the network's hidden layers are normalised: PQN's networks use LayerNorm."""
+        return "layer" if self.algorithm == PQN else networks.DEFAULT_NORMALIZATION[self.agent]
+
+    @property
+    def updates_per_iteration(self) -> int:
+        return self.gradient_steps if self.algorithm == DQN else self.pqn.epochs * self.pqn.minibatches
+
+    @property
+    def samples_per_update(self) -> int:
+        """Transitions in the batch of one gradient step."""
+        if self.algorithm == DQN:
+            return self.dqn.batch_size
+        return self.num_envs * self.strikes_per_iteration // self.pqn.minibatches
 
     @property
     def strikes_per_chunk(self) -> int:
@@ -77,12 +107,17 @@ class TrainConfig:
         if self.env.render_heightmap:
             raise ValueError("TrainConfig.env.render_heightmap must be False: training renders the maps it reads")
         inserted = self.num_envs * self.strikes_per_iteration
-        if self.buffer_size < inserted:
+        if self.algorithm == PQN and (inserted // self.devices) % self.pqn.minibatches:
+            raise ValueError(
+                f"the {inserted // self.devices} strikes of an iteration on each device (num_envs x "
+                f"strikes_per_iteration / devices) do not split into {self.pqn.minibatches} equal PQN minibatches"
+            )
+        if self.algorithm == DQN and self.buffer_size < inserted:
             raise ValueError(
                 f"buffer_size {self.buffer_size} is smaller than the {inserted} transitions one "
                 "iteration inserts (num_envs x strikes_per_iteration)"
             )
-        if self.learning_starts > self.buffer_size:
+        if self.algorithm == DQN and self.learning_starts > self.buffer_size:
             raise ValueError(
                 f"learning_starts {self.learning_starts} exceeds buffer_size {self.buffer_size}: "
                 "learning would never start"
@@ -142,16 +177,26 @@ def upgrade_flat_config(values: dict) -> dict:
     return {**values, "env": env}
 
 
-def default_config(agent: str) -> TrainConfig:
-    """The defaults of the training command for ``agent``.
+def default_config(agent: str, algorithm: str = DQN) -> TrainConfig:
+    """The defaults of the training command for ``agent`` learning by ``algorithm``.
 
     The paper gives the discount (0.9), tau (0.005) and the global agent's budget (183,000
     strikes); the rest was chosen for 2048 environments on one GPU, where the gradient steps per
     iteration trade learning per strike against strikes per second. The global agent trains on
     evaluation-like layouts (90 % with the straight path blocked) at 1000 per metre of obstacle
     displacement (a 10 cm shove then costs the +100 goal reward) and keeps the snapshot of best
-    collision-free success.
+    collision-free success. PQN strikes 8 times per iteration (its λ-returns reach that far), so
+    2 iterations per chunk cover an evaluation episode.
     """
+    if algorithm not in ALGORITHMS:
+        raise ValueError(f"unknown algorithm {algorithm!r}; expected one of {ALGORITHMS}")
+    config = _dqn_default(agent)
+    if algorithm == PQN:
+        config = dataclasses.replace(config, algorithm=PQN, strikes_per_iteration=8, iterations_per_chunk=2)
+    return config
+
+
+def _dqn_default(agent: str) -> TrainConfig:
     if agent == LOWLEVEL:
         return TrainConfig(
             total_strikes=300_000,

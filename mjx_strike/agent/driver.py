@@ -37,7 +37,7 @@ import jax
 from mjx_strike import files, flags, serialization
 from mjx_strike.agent import checkpoint as checkpoint_lib
 from mjx_strike.agent import training_log
-from mjx_strike.agent.config import PAPER_BUDGET_STRIKES, TrainConfig, default_config
+from mjx_strike.agent.config import DQN, PAPER_BUDGET_STRIKES, TrainConfig, default_config
 from mjx_strike.agent.train import TrainerState, TrainFunctions, checkpoint_tree, make_train, policy_variables
 from mjx_strike.resources import gigabytes, host_available_bytes
 
@@ -152,6 +152,10 @@ def prepare_run(
         # The replay shards are laid out per device: another count would mix them up.
         if devices is not None and devices != base.devices:
             raise UsageError(f"cannot resume: {where} was trained on {base.devices} devices, not --devices {devices}")
+        if (settings or {}).get("algorithm", base.algorithm) != base.algorithm:
+            raise UsageError(
+                f"cannot resume: {where} was trained by {base.algorithm}, not --algorithm {settings['algorithm']}"
+            )
         seed = resumed.metadata.get("seed", 0)
     else:
         earlier = (paths["checkpoint"], checkpoint_lib.legacy_checkpoint(paths["checkpoint"]))
@@ -161,7 +165,8 @@ def prepare_run(
                 f"{out} already holds a training run ({existing[0].name}): pass --resume to continue "
                 "it, or choose another --out"
             )
-        base = dataclasses.replace(default_config(agent or "lowlevel"), devices=jax.local_device_count())
+        algorithm = (settings or {}).get("algorithm", DQN)
+        base = dataclasses.replace(default_config(agent or "lowlevel", algorithm), devices=jax.local_device_count())
         seed = 0 if seed is None else seed
     values = dict(settings or {})
     if devices is not None:
@@ -280,7 +285,7 @@ def cpu_seconds_estimate(config: TrainConfig, strikes_done: int = 0) -> float:
     chunks = max(0, config.num_chunks - strikes_done // config.strikes_per_chunk)
     iterations = chunks * config.iterations_per_chunk
     env_strikes = iterations * config.strikes_per_iteration * (config.num_envs + config.eval_episodes)
-    gradient_steps = iterations * config.gradient_steps * config.dqn.batch_size / 256
+    gradient_steps = iterations * config.updates_per_iteration * config.samples_per_update / 256
     return (
         env_strikes * CPU_SECONDS_PER_ENV_STRIKE[config.agent]
         + gradient_steps * CPU_SECONDS_PER_GRADIENT_STEP[config.agent]
@@ -346,7 +351,9 @@ def measure_rollout(fns: TrainFunctions, state: TrainerState, training_rates, pa
         "device": jax.devices()[0].device_kind,
         "agent": config.agent,
         "num_envs": config.num_envs,
-        "gradient_steps_per_iteration": config.gradient_steps,
+        "algorithm": config.algorithm,
+        "gradient_steps_per_iteration": config.updates_per_iteration,
+        "samples_per_gradient_step": config.samples_per_update,
         "training_strikes_per_s": training_rate,
         "rollout_only_strikes_per_s": rollout_rate,
         "ratio": training_rate / rollout_rate,

@@ -1,4 +1,4 @@
-"""Jitted double-DQN training of the two strikers on the MJX environment, as pure functions.
+"""Jitted training of the two strikers on the MJX environment, by double DQN or PQN, as pure functions.
 
 ``make_train(config)`` gives the :class:`TrainFunctions` of a :class:`TrainConfig`:
 ``init(key)`` gives a :class:`TrainerState`; ``run_chunk(state)`` runs one chunk of training, a
@@ -10,7 +10,10 @@ whole budget as one pure function, a ``lax.scan`` over chunks, so that
 One iteration: every training environment strikes ``strikes_per_iteration`` times, epsilon-greedy
 on the online network; the transitions go into the device replay buffer; then, once
 ``learning_starts`` strikes have been taken, ``gradient_steps`` double-DQN updates, each followed by
-the soft target update. Epsilon decays with the number of training strikes.
+the soft target update. Epsilon decays with the number of training strikes. Under
+``algorithm`` "pqn" there is no buffer: the iteration's strikes, with the greedy value of each
+true next observation, give λ-returns that the updates of that iteration learn from
+(``mjx_strike.agent.pqn``).
 
 Evaluation rides in the same batched physics step. ``eval_episodes`` extra environments start,
 at the beginning of every chunk, from one fixed set of episodes (drawn from ``eval_seed``, the same
@@ -48,8 +51,8 @@ from flax import struct
 from jax.sharding import NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from mjx_strike.agent import dqn, networks, replay, sharding
-from mjx_strike.agent.config import TrainConfig
+from mjx_strike.agent import dqn, networks, pqn, replay, sharding
+from mjx_strike.agent.config import DQN, TrainConfig
 from mjx_strike.core.rules import COLLISION_FREE_THRESHOLD
 from mjx_strike.core.tasks import LOWLEVEL
 from mjx_strike.envs.rollout import Transition
@@ -71,8 +74,8 @@ class TrainerState:
     env_state: State  # the training environments, [num_envs]
     # The fixed evaluation episodes, [eval_episodes]; derived from the config, not checkpointed.
     eval_start: State
-    learner: dqn.TrainState
-    # Items are ``Transition.replay_item`` dicts. With N devices, device d's replay shard is
+    learner: dqn.TrainState | pqn.TrainState
+    # None under PQN. Items are ``Transition.replay_item`` dicts. With N devices, device d's replay shard is
     # data[d * buffer_size / N:(d + 1) * buffer_size / N]; insert_index and size, the same for every
     # shard, count within one shard.
     buffer: replay.ReplayBuffer
@@ -93,7 +96,9 @@ class TrainFunctions(NamedTuple):
     run_chunk: Callable  # TrainerState -> (TrainerState, metrics) (jitted)
     train: Callable  # key -> (TrainerState, metrics stacked over chunks): a lax.scan of run_chunk
     rollout_chunk: Callable  # TrainerState -> TrainerState: acting and physics only
-    learn: Callable  # (learner, buffer, key) -> (learner, metrics): the updates of one iteration
+    # The updates of one iteration: DQN's (learner, buffer, key), PQN's (learner, strikes [T, N], key)
+    # -> (learner, metrics).
+    learn: Callable
     network_obs: Callable  # observations as stored -> network input
     state_shapes: TrainerState  # shapes and dtypes of a TrainerState (ShapeDtypeStructs)
     state_shardings: Any  # a TrainerState of NamedShardings; None on one device
@@ -117,8 +122,9 @@ def checkpoint_tree(state: TrainerState) -> dict:
 
 
 def policy_variables(state: TrainerState) -> dict:
-    """The online network's variables, as ``networks.apply_q`` and ``save_policy`` take them."""
-    return dqn.online_variables(state.learner)
+    """The online network's variables, as ``networks.apply_q`` and ``save_policy`` take them (the
+    states of both learners hold them as ``params`` and ``batch_stats``)."""
+    return dqn.network_variables(state.learner.params, state.learner.batch_stats)
 
 
 def _state_specs(shapes: TrainerState, env: StrikeEnv) -> TrainerState:
@@ -128,7 +134,9 @@ def _state_specs(shapes: TrainerState, env: StrikeEnv) -> TrainerState:
         env_state=sharding.split(shapes.env_state, env.state_axes(shapes.env_state)),
         eval_start=sharding.split(shapes.eval_start, env.state_axes(shapes.eval_start)),
         learner=sharding.replicated(shapes.learner),
-        buffer=replay.ReplayBuffer(data=sharding.split(shapes.buffer.data), insert_index=P(), size=P()),
+        buffer=None if shapes.buffer is None else replay.ReplayBuffer(
+            data=sharding.split(shapes.buffer.data), insert_index=P(), size=P()
+        ),
         key=P(),
         strikes=P(),
         chunk=P(),
@@ -177,7 +185,7 @@ def _collision_free(tracker: dict) -> jax.Array:
     return tracker["success"] & (largest <= COLLISION_FREE_THRESHOLD)
 
 
-def _summarise(state: TrainerState, outputs: dict, tracker: dict, learn_metric_names) -> dict:
+def _summarise(state: TrainerState, outputs: dict, tracker: dict) -> dict:
     episodes = jnp.sum(outputs["episodes"])
     per_episode = jnp.maximum(episodes, 1)
     learning = outputs["learning"].astype(jnp.float32)
@@ -208,8 +216,8 @@ def _summarise(state: TrainerState, outputs: dict, tracker: dict, learn_metric_n
         # False once a NaN or an infinity has reached the networks or the optimiser.
         "learner_finite": all_finite(state.learner),
     }
-    for name in learn_metric_names:
-        summary[name] = over_updates(outputs[name])
+    for name, values in outputs["learn"].items():
+        summary[name] = over_updates(values)
     return summary
 
 
@@ -219,7 +227,9 @@ def make_train(config: TrainConfig) -> TrainFunctions:
     compiled functions); ValueError for an impossible config."""
     config.validate()
     env = StrikeEnv(config.env)
-    network = networks.make_network(config.agent)
+    network = networks.make_network(config.agent, config.network_normalization)
+    uses_replay = config.algorithm == DQN
+    learner_kind = dqn if uses_replay else pqn
     mesh = sharding.make_mesh(config.devices) if config.devices > 1 else None
     axis_name = None if mesh is None else sharding.DEVICE_AXIS
 
@@ -235,8 +245,8 @@ def make_train(config: TrainConfig) -> TrainFunctions:
         with jax.default_matmul_precision(config.network_matmul_precision):
             return networks.apply_q(network, variables, network_obs(obs))[0]
 
-    def learn(learner: dqn.TrainState, buffer: replay.ReplayBuffer, key) -> tuple[dqn.TrainState, dict]:
-        """``gradient_steps`` double-DQN updates on batches sampled from ``buffer``; metrics are
+    def learn(learner, buffer: replay.ReplayBuffer, key) -> tuple[Any, dict]:
+        """DQN: ``gradient_steps`` double-DQN updates on batches sampled from ``buffer``; metrics are
         averaged over the updates. With several devices this runs inside ``shard_map``: ``buffer``
         is this device's shard, each device samples ``batch_size / devices`` items of every batch
         and the updates average over the devices."""
@@ -252,6 +262,34 @@ def make_train(config: TrainConfig) -> TrainFunctions:
         learner, metrics = jax.lax.scan(update, learner, step_keys)
         return learner, jax.tree.map(jnp.mean, metrics)
 
+    def learn_from_strikes(learner, strikes: dict, key) -> tuple[Any, dict]:
+        """PQN: the λ-returns of one iteration's strikes ([T, N] items of this device), then
+        ``pqn.epochs`` shuffled passes over them in ``pqn.minibatches`` minibatches, one update
+        each; metrics are averaged over the updates."""
+        returns = pqn.lambda_returns(
+            strikes["reward"], strikes["next_value"], strikes["terminal"], strikes["done"], strikes["valid"],
+            config.dqn.discount, config.pqn.td_lambda,
+        )
+        items = {"obs": strikes["obs"], "action": strikes["action"], "target": returns, "valid": strikes["valid"]}
+        items = jax.tree.map(lambda x: x.reshape((-1, *x.shape[2:])), items)
+        count = jax.tree.leaves(items)[0].shape[0]
+        minibatches = config.pqn.minibatches
+
+        def epoch(learner, epoch_key):
+            order = jax.random.permutation(epoch_key, count).reshape((minibatches, -1))
+
+            def update(learner, indices):
+                batch = jax.tree.map(lambda x: x[indices], items)
+                batch = {**batch, "obs": network_obs(batch["obs"])}
+                with jax.default_matmul_precision(config.network_matmul_precision):
+                    return pqn.pqn_update(learner, batch, network, config.dqn, axis_name)
+
+            return jax.lax.scan(update, learner, order)
+
+        epoch_keys = jax.random.split(sharding.device_key(key, axis_name), config.pqn.epochs)
+        learner, metrics = jax.lax.scan(epoch, learner, epoch_keys)
+        return learner, jax.tree.map(jnp.mean, metrics)
+
     def init_state(key) -> TrainerState:
         key, env_key, network_key = jax.random.split(raw_key(key), 3)
         # One reset for both sets keeps a single copy of the reset program.
@@ -262,13 +300,13 @@ def make_train(config: TrainConfig) -> TrainFunctions:
             ]
         )
         env_state, eval_start = env.split(env.reset(keys), config.num_envs)
-        learner = dqn.create_train_state(networks.init_network(config.agent, network_key), config.dqn)
+        variables = networks.init_network(config.agent, network_key, config.network_normalization)
         example_item = Transition.example_replay_item(jax.tree.map(lambda x: x[0], env_state.obs))
         return TrainerState(
             env_state=env_state,
             eval_start=eval_start,
-            learner=learner,
-            buffer=replay.replay_init(example_item, config.buffer_size),
+            learner=learner_kind.create_train_state(variables, config.dqn),
+            buffer=replay.replay_init(example_item, config.buffer_size) if uses_replay else None,
             key=key,
             strikes=jnp.zeros((), jnp.int32),
             chunk=jnp.zeros((), jnp.int32),
@@ -277,7 +315,10 @@ def make_train(config: TrainConfig) -> TrainFunctions:
     def chunk(state: TrainerState) -> tuple[TrainerState, dict]:
         local_envs = config.num_envs // config.devices
         eval_variables = policy_variables(state)
-        learn_metrics_shape = jax.eval_shape(learn, state.learner, state.buffer, state.key)[1]
+        if uses_replay:
+            learn_metrics_shape = jax.eval_shape(learn, state.learner, state.buffer, state.key)[1]
+        else:
+            learn_metrics_shape = None
 
         def iteration(carry, _):
             state, eval_state, tracker = carry
@@ -291,7 +332,15 @@ def make_train(config: TrainConfig) -> TrainFunctions:
                 eval_actions = jnp.argmax(q_values(eval_variables, eval_state.obs), axis=-1).astype(jnp.int32)
                 stepped = env.step(env.concat(env_state, eval_state), jnp.concatenate([actions, eval_actions]))
                 next_env_state, next_eval_state = env.split(stepped, local_envs)
-                item = Transition.of_strike(env_state, actions, next_env_state).replay_item()
+                transition = Transition.of_strike(env_state, actions, next_env_state)
+                if uses_replay:
+                    item = transition.replay_item()
+                else:
+                    # The greedy value of the true next observation, by the network that acted.
+                    next_value = jnp.max(q_values(variables, transition.next_obs), axis=-1)
+                    item = {"obs": transition.obs, "action": actions, "reward": transition.reward,
+                            "next_value": next_value, "terminal": transition.terminal, "done": transition.done,
+                            "valid": transition.valid}
                 done = next_env_state.done
                 # The step has already reset finished episodes' returns: add this strike's reward
                 # to the return before it.
@@ -311,19 +360,23 @@ def make_train(config: TrainConfig) -> TrainFunctions:
                 (state.env_state, eval_state, tracker),
                 jax.random.split(sharding.device_key(strike_key, axis_name), config.strikes_per_iteration),
             )
-            items = jax.tree.map(lambda x: x.reshape((-1, *x.shape[2:])), items)
-            buffer = replay.replay_add_batch(state.buffer, items)
             strikes = state.strikes + config.num_envs * config.strikes_per_iteration
-            learning = strikes >= config.learning_starts
+            if uses_replay:
+                items = jax.tree.map(lambda x: x.reshape((-1, *x.shape[2:])), items)
+                buffer = replay.replay_add_batch(state.buffer, items)
+                learning = strikes >= config.learning_starts
 
-            def skip(learner, buffer, key):
-                return learner, jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), learn_metrics_shape)
+                def skip(learner, buffer, key):
+                    return learner, jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), learn_metrics_shape)
 
-            learner, learn_metrics = jax.lax.cond(learning, learn, skip, state.learner, buffer, learn_key)
+                learner, learn_metrics = jax.lax.cond(learning, learn, skip, state.learner, buffer, learn_key)
+            else:
+                buffer, learning = None, jnp.ones((), bool)
+                learner, learn_metrics = learn_from_strikes(state.learner, items, learn_key)
             state = state.replace(env_state=env_state, learner=learner, buffer=buffer, key=key, strikes=strikes)
             outputs = {
                 **sharding.total(jax.tree.map(jnp.sum, episodes), axis_name),
-                **learn_metrics,
+                "learn": learn_metrics,
                 "learning": learning,
                 "epsilon": epsilon,
             }
@@ -334,7 +387,7 @@ def make_train(config: TrainConfig) -> TrainFunctions:
             iteration, (state, state.eval_start, tracker), None, length=config.iterations_per_chunk
         )
         state = state.replace(chunk=state.chunk + 1)
-        return state, _summarise(state, outputs, sharding.gathered(tracker, axis_name), learn_metrics_shape)
+        return state, _summarise(state, outputs, sharding.gathered(tracker, axis_name))
 
     def rollout_chunk(state: TrainerState) -> TrainerState:
         """A chunk's strikes on the training environments with acting only (no evaluation
@@ -377,7 +430,7 @@ def make_train(config: TrainConfig) -> TrainFunctions:
         run_chunk=run_chunk,
         train=train,
         rollout_chunk=rollout_chunk,
-        learn=learn,
+        learn=learn if uses_replay else learn_from_strikes,
         network_obs=network_obs,
         state_shapes=state_shapes,
         state_shardings=state_shardings,

@@ -47,7 +47,7 @@ class QPolicy:
         self.agent = agent
         self.variables = variables
         self.source = source
-        network = networks.make_network(agent)
+        network = networks.make_network(agent, networks.normalization_of(variables))
 
         def q_values(variables, obs):
             return networks.apply_q(network, variables, obs)[0][0]
