@@ -18,13 +18,14 @@ LOWLEVEL = dataclasses.replace(GLOBAL, task="lowlevel")
 
 
 def outcome(config, target_before, target_after, target_z=0.015, obstacles_before=None, obstacles_after=None,
-            goal=(0.0, 0.2, 0.0)):
+            goal=(0.0, 0.2, 0.0), obstacles_start=None):
     obstacles_before = np.zeros((2, 3)) if obstacles_before is None else obstacles_before
     obstacles_after = obstacles_before if obstacles_after is None else obstacles_after
     result = strike_outcome(
         config, jnp.asarray(target_before, jnp.float32), jnp.asarray(target_after, jnp.float32),
         jnp.float32(target_z), jnp.asarray(obstacles_before, jnp.float32),
         jnp.asarray(obstacles_after, jnp.float32), jnp.asarray(goal, jnp.float32),
+        None if obstacles_start is None else jnp.asarray(obstacles_start, jnp.float32),
     )
     return jax.tree.map(np.asarray, result)
 
@@ -59,6 +60,26 @@ def test_a_fixed_cost_for_each_obstacle_moved_beyond_the_threshold():
                   obstacles_before=before, obstacles_after=after)
     np.testing.assert_allclose(low.reward, 0.5, rtol=1e-5)
     assert low.obstacle_penalty == 0.0
+
+
+def test_an_obstacle_beyond_the_collision_free_threshold_from_its_start_ends_the_episode():
+    """Under end_on_collision the distance from the episode's start counts, not the strike's
+    own move: two 6 mm nudges of one obstacle end the episode at the second."""
+    config = dataclasses.replace(GLOBAL, end_on_collision=True, collision_end_penalty=40.0)
+    start = np.array([[0.1, 0.0, 0.0], [-0.1, 0.1, 0.3]])
+    once = start + np.array([[0.006, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    twice = once + np.array([[0.006, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    first = outcome(config, (0.0, 0.0, 0.0), (0.0, 0.05, 0.1), obstacles_before=start, obstacles_after=once,
+                    obstacles_start=start)
+    second = outcome(config, (0.0, 0.05, 0.1), (0.0, 0.05, 0.1), obstacles_before=once, obstacles_after=twice,
+                     obstacles_start=start)
+    assert not first.collided and second.collided
+    np.testing.assert_allclose(first.reward, 0.5 - 2.0 * 0.006, rtol=1e-5)
+    np.testing.assert_allclose(second.reward, -2.0 * 0.006 - 40.0, rtol=1e-4)
+    assert not outcome(GLOBAL, (0.0, 0.05, 0.1), (0.0, 0.05, 0.1), obstacles_before=once, obstacles_after=twice,
+                       obstacles_start=start).collided
+    with pytest.raises(ValueError, match="needs the obstacles' poses at the episode's start"):
+        outcome(config, (0.0, 0.0, 0.0), (0.0, 0.05, 0.1), obstacles_before=start, obstacles_after=once)
 
 
 @pytest.mark.parametrize("config", [GLOBAL, LOWLEVEL], ids=["global", "lowlevel"])

@@ -10,7 +10,7 @@ import pytest
 
 from mjx_strike import EnvConfig, StrikeEnv
 from mjx_strike.core import layouts
-from mjx_strike.core.rules import strike_outcome
+from mjx_strike.core.rules import COLLISION_FREE_THRESHOLD, strike_outcome
 from mjx_strike.core.shapes import ShapeKind, bounding_radius
 from mjx_strike.envs.mujoco_twin import MujocoStrikeEnv, scene_to_params
 from mjx_strike.evaluation import metrics
@@ -21,7 +21,8 @@ N = 2
 
 @pytest.fixture(scope="module")
 def env():
-    return StrikeEnv(EnvConfig(task="global"))
+    """The global task with episodes that end on a disturbed obstacle (the shield's rule)."""
+    return StrikeEnv(EnvConfig(task="global", end_on_collision=True))
 
 
 @pytest.fixture(scope="module")
@@ -136,9 +137,10 @@ def both_engines(env, start, step, blocked_scene):
     goal = jnp.asarray([scene.goal for scene in scenes], jnp.float32)
     data = jax.jit(jax.vmap(env.place))(params, targets, obstacles)
     obs = jax.jit(jax.vmap(env.observe))(data, params, goal)
-    state = start.replace(data=data, params=params, goal=goal, obs=obs, final_obs=obs)
+    state = start.replace(data=data, params=params, goal=goal, obs=obs, final_obs=obs,
+                          info={**start.info, "obstacles_start": obstacles})
     after = step(state, jnp.asarray(ACTIONS, jnp.int32))
-    twins = [MujocoStrikeEnv(scene, EnvConfig(task="global")) for scene in scenes]
+    twins = [MujocoStrikeEnv(scene, env.config) for scene in scenes]
     twin_start = [twin.observe() for twin in twins]
     twin_outcomes = [twin.step(action) for twin, action in zip(twins, ACTIONS)]
     twin_after = [twin.observe() for twin in twins]
@@ -188,8 +190,37 @@ def test_the_collision_penalty_reaches_the_mjx_reward(env, both_engines):
     moved = float(after.metrics["obstacle_displacement"][1])
     assert moved > 0.005 and twin_outcomes[1].obstacle_displacement.sum() > 0.005
     before, final = np.asarray(state.obs["object_poses"][1]), np.asarray(after.final_obs["object_poses"][1])
-    expected = strike_outcome(env.config, before[0], final[0], 0.015, before[1:], final[1:], np.asarray(state.goal[1]))
+    goal = np.asarray(state.goal[1])
+    expected = strike_outcome(env.config, before[0], final[0], 0.015, before[1:], final[1:], goal, before[1:])
     np.testing.assert_allclose(moved, float(expected.obstacle_displacement), atol=1e-5)
     np.testing.assert_allclose(float(after.reward[1]), float(expected.reward), atol=1e-3)
-    assert float(after.reward[1]) < float(strike_outcome(env.config, before[0], final[0], 0.015, before[1:], before[1:],
-                                                         np.asarray(state.goal[1])).reward) - 0.5
+    undisturbed = strike_outcome(env.config, before[0], final[0], 0.015, before[1:], before[1:], goal, before[1:])
+    assert float(after.reward[1]) < float(undisturbed.reward) - 0.5
+
+
+def test_a_disturbed_obstacle_ends_the_episode_in_both_engines(env, both_engines):
+    """Under ``end_on_collision`` the contact strike, which shoves the cylinder further than the
+    collision-free threshold, ends its episode as a failure and pays the penalty; the refused
+    strike disturbs nothing and goes on. The fresh episode starts its own count from its poses."""
+    _, state, after, _, twin_outcomes, _ = both_engines
+    moved = np.asarray(after.metrics["obstacle_moved"][1])
+    assert moved.max() > COLLISION_FREE_THRESHOLD
+    assert [bool(x) for x in after.metrics["collided"]] == [False, True]
+    assert [bool(x) for x in after.terminal] == [False, True] and not bool(after.metrics["success"][1])
+    assert [o.collided for o in twin_outcomes] == [False, True] and twin_outcomes[1].done
+    before, final = np.asarray(state.obs["object_poses"][1]), np.asarray(after.final_obs["object_poses"][1])
+    goal = np.asarray(state.goal[1])
+    lenient = dataclasses.replace(env.config, end_on_collision=False)
+    kept_on = strike_outcome(lenient, before[0], final[0], 0.015, before[1:], final[1:], goal)
+    np.testing.assert_allclose(float(after.reward[1]), float(kept_on.reward) - env.config.collision_end_penalty,
+                               atol=1e-3)
+    # The auto-reset's fresh episode counts from its own obstacles; the first goes on from its start.
+    np.testing.assert_allclose(np.asarray(after.info["obstacles_start"][1]), np.asarray(after.obs["object_poses"][1][1:]),
+                               atol=1e-6)
+    np.testing.assert_allclose(np.asarray(after.info["obstacles_start"][0]), np.asarray(state.obs["object_poses"][0][1:]),
+                               atol=1e-6)
+
+
+def test_only_the_global_task_ends_episodes_on_collisions():
+    with pytest.raises(ValueError, match="end_on_collision is for the global task"):
+        EnvConfig(end_on_collision=True).validate()

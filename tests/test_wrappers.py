@@ -24,6 +24,8 @@ class Counter:
     """``data`` counts up by the action; the episode ends when it reaches 3; each strike earns
     ``data``. A fresh episode starts at data 0 with ``params`` 7."""
 
+    episode_info = ("strikes", "episode_return")
+
     def reset(self, key):
         zero = jnp.zeros(())
         return ToyState(

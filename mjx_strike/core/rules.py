@@ -23,10 +23,13 @@ class StrikeScore:
     goal_distance: jax.Array
     obstacle_displacement: jax.Array  # summed over obstacles
     obstacle_moved: jax.Array  # [M] each obstacle's displacement
+    # Under ``end_on_collision``: an obstacle stands further than COLLISION_FREE_THRESHOLD from
+    # where it started the episode, which ends it as a failure.
+    collided: jax.Array
 
 
 def strike_outcome(
-    config, target_before, target_after, target_z, obstacles_before, obstacles_after, goal
+    config, target_before, target_after, target_z, obstacles_before, obstacles_after, goal, obstacles_start=None
 ) -> StrikeScore:
     """What one strike earned under ``config`` (an ``EnvConfig``: its task, goal threshold and
     reward scales).
@@ -34,7 +37,10 @@ def strike_outcome(
     Poses are (x, y, yaw); ``target_z`` is the target centre's height after the strike. The
     global task pays for disturbing obstacles in two forms: per metre of summed displacement, and
     a fixed cost for each obstacle moved further than ``config.obstacle_moved_threshold`` in the
-    strike.
+    strike. Under ``config.end_on_collision`` it also ends the episode, at a cost of
+    ``config.collision_end_penalty``, once an obstacle stands further than
+    ``COLLISION_FREE_THRESHOLD`` from ``obstacles_start`` (the episode's first poses): the rule of
+    collision-free success, learnt as the shield enforces it.
     """
     distance_before = jnp.linalg.norm(target_before[:2] - goal[:2])
     distance = jnp.linalg.norm(target_after[:2] - goal[:2])
@@ -50,6 +56,13 @@ def strike_outcome(
     if config.task == GLOBAL:
         obstacle_penalty = config.collision_penalty_scale * displacement
         obstacle_penalty += config.obstacle_moved_penalty * jnp.sum(moved > config.obstacle_moved_threshold)
+    collided = jnp.zeros((), bool)
+    if config.task == GLOBAL and config.end_on_collision:
+        if obstacles_start is None:
+            raise ValueError("end_on_collision needs the obstacles' poses at the episode's start")
+        from_start = jnp.linalg.norm(obstacles_after[:, :2] - obstacles_start[:, :2], axis=-1)
+        collided = jnp.any(from_start > COLLISION_FREE_THRESHOLD)
+        obstacle_penalty += jnp.where(collided, config.collision_end_penalty, 0.0)
     reward -= obstacle_penalty
     return StrikeScore(
         reward=reward,
@@ -59,4 +72,5 @@ def strike_outcome(
         goal_distance=distance,
         obstacle_displacement=displacement,
         obstacle_moved=moved,
+        collided=collided,
     )

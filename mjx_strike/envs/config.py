@@ -57,6 +57,13 @@ class EnvConfig:
     obstacle_moved_threshold: float = flags.option(
         0.005, "metres; see --obstacle-moved-penalty", check=flags.positive
     )
+    end_on_collision: bool = flags.option(
+        False, "global agent: an episode ends, as a failure, once an obstacle stands more than the collision-free "
+        "threshold from where it started (the shield's rule); that strike pays --collision-end-penalty", switch=True,
+    )
+    collision_end_penalty: float = flags.option(
+        100.0, "reward lost by the strike that ends an episode under --end-on-collision", check=flags.non_negative
+    )
     lowlevel_goal_range: float = 0.15
     friction_range: tuple[float, float] = flags.option((0.5, 1.1), "friction drawn at reset", check=_ordered_range,
                                                        cli=False)
@@ -105,6 +112,8 @@ class EnvConfig:
                 f"EnvConfig.start_margin must be in [0, {room:.3f}) m so that the largest target fits "
                 f"inside it, got {self.start_margin}"
             )
+        if self.task == LOWLEVEL and self.end_on_collision:
+            raise ValueError("EnvConfig.end_on_collision is for the global task; the low-level one has no obstacles")
         if self.task == LOWLEVEL and self.blocked_fraction > 0:
             raise ValueError("EnvConfig.blocked_fraction is for the global task; the low-level one has no obstacles")
         self.strike.validate()

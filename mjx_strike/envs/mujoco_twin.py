@@ -101,6 +101,7 @@ class StrikeOutcome:
     target_path: np.ndarray
     obstacle_displacement: np.ndarray
     substeps: int
+    collided: bool = False  # an episode-ending collision under ``EnvConfig.end_on_collision``
 
     @property
     def executed(self) -> bool:
@@ -108,7 +109,7 @@ class StrikeOutcome:
 
     @property
     def done(self) -> bool:
-        return self.success or self.out_of_bounds
+        return self.success or self.out_of_bounds or self.collided
 
 
 @dataclasses.dataclass(frozen=True)
@@ -262,6 +263,7 @@ class MujocoStrikeEnv:
         self.data.ctrl[self.arm_actuator_ids] = self._q_command
         mujoco.mj_forward(self.model, self.data)
         self._tip_command = np.asarray(model_lib.TIP_HOME, float)
+        self._obstacles_start = self.object_poses()[1]
         self.goal = np.asarray(self.scene.goal, float)
         self.strikes = 0
         self._substep_count = 0
@@ -428,11 +430,12 @@ class MujocoStrikeEnv:
         displacement = np.linalg.norm(obstacles[:, :2] - before_obstacles[:, :2], axis=1)
         result = strike_outcome(
             self.config, before_target, target, self.data.qpos[self.index.target_qpos + 2],
-            before_obstacles, obstacles, self.goal,
+            before_obstacles, obstacles, self.goal, self._obstacles_start,
         )
         reward, distance = float(result.reward), float(result.goal_distance)
         success, out_of_bounds = bool(result.success), bool(result.out_of_bounds)
         return StrikeOutcome(
+            collided=bool(result.collided),
             action=action,
             status=motion.status,
             blocking_obstacle=motion.blocking_obstacle,

@@ -48,8 +48,9 @@ class State:
     """One environment's state (a pytree; batched states carry a leading [N] axis).
 
     ``obs`` is the observation to act on (after an auto-reset); ``final_obs`` the true observation
-    reached by the last strike, before any reset; ``terminal`` marks goal reached or out of bounds,
-    ``truncated`` the strike limit; ``valid`` is False where physics diverged (non-finite, or
+    reached by the last strike, before any reset; ``terminal`` marks goal reached, out of bounds
+    or (under ``end_on_collision``) an obstacle disturbed, ``truncated`` the strike limit;
+    ``valid`` is False where physics diverged (non-finite, or
     finite far beyond any real motion) and the environment was reset (learners must drop that
     transition).
     """
@@ -70,6 +71,9 @@ class State:
 
 class SingleStrikeEnv:
     """One push-by-strike environment on MJX; see the module docstring."""
+
+    # The entries of ``info`` that belong to the episode under way, renewed by an auto-reset.
+    episode_info = ("strikes", "episode_return", "obstacles_start")
 
     def __init__(self, config: EnvConfig = EnvConfig()):
         config.validate()
@@ -413,9 +417,11 @@ class SingleStrikeEnv:
                 "goal_distance": jnp.linalg.norm(target[:2] - goal[:2]),
                 "obstacle_displacement": zero,
                 "obstacle_moved": jnp.zeros((self.num_obstacles,), jnp.float32),
+                "collided": false,
             },
             info={
                 "key": key,
+                "obstacles_start": obstacles,
                 "strikes": jnp.zeros((), jnp.int32),
                 "episode_return": zero,
                 "episode_strikes": jnp.zeros((), jnp.int32),
@@ -437,9 +443,9 @@ class SingleStrikeEnv:
 
     def step(self, state: State, action) -> State:
         """One strike. A finished episode is not reset here (``wrappers.AutoReset`` does that);
-        ``terminal`` marks goal reached or out of bounds, ``truncated`` the strike limit;
-        where physics diverged (non-finite, or finite beyond ``sim.model``'s bounds) the step is
-        marked invalid and done (its metric ``diverged``).
+        ``terminal`` marks goal reached, out of bounds or (under ``end_on_collision``) an obstacle
+        disturbed, ``truncated`` the strike limit; where physics diverged (non-finite, or finite
+        beyond ``sim.model``'s bounds) the step is marked invalid and done (its metric ``diverged``).
         """
         cfg = self.config
         action = jnp.asarray(action, jnp.int32)
@@ -450,14 +456,14 @@ class SingleStrikeEnv:
         stable = ~self.diverged(data)
         outcome = strike_outcome(
             cfg, before_target, target, data.qpos[self.index.target_qpos + 2],
-            before_obstacles, obstacles, state.goal,
+            before_obstacles, obstacles, state.goal, state.info["obstacles_start"],
         )
         success, out_of_bounds = outcome.success, outcome.out_of_bounds
         distance, displacement = outcome.goal_distance, outcome.obstacle_displacement
         reward = outcome.reward
 
         strikes = state.info["strikes"] + 1
-        terminal = success | out_of_bounds
+        terminal = success | out_of_bounds | outcome.collided
         truncated = (strikes >= cfg.max_strikes) & ~terminal
         reward = jnp.where(stable, reward, 0.0)
         terminal = terminal & stable
@@ -485,6 +491,7 @@ class SingleStrikeEnv:
                 "goal_distance": jnp.where(stable, distance, 0.0),
                 "obstacle_displacement": jnp.where(stable, displacement, 0.0),
                 "obstacle_moved": jnp.where(stable, outcome.obstacle_moved, 0.0),
+                "collided": outcome.collided & stable,
             },
             info={
                 **state.info,

@@ -35,8 +35,9 @@ class AutoReset(Wrapper):
     """Replaces a finished environment by a fresh one within the step that finished it.
 
     The step's outputs (reward, done, ``final_obs``, metrics and the episode counters) are kept;
-    the physics, the object parameters, the goal, ``obs`` and the running counters become the
-    fresh episode's. The fresh episode is drawn from the state's own key, so a batch of
+    the physics, the object parameters, the goal, ``obs`` and the entries of ``info`` that the
+    environment names in its ``episode_info`` (its running counters, say) become the fresh
+    episode's. The fresh episode is drawn from the state's own key, so a batch of
     environments needs no key from outside.
     """
 
@@ -63,8 +64,7 @@ class AutoReset(Wrapper):
             info={
                 **state.info,
                 "key": key,
-                "strikes": pick(fresh.info["strikes"], state.info["strikes"]),
-                "episode_return": pick(fresh.info["episode_return"], state.info["episode_return"]),
+                **{name: pick(fresh.info[name], state.info[name]) for name in self.env.episode_info},
             },
         )
 
