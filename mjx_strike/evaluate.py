@@ -64,7 +64,8 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict]:
     add("--policy", choices=("checkpoint", "scripted"), default="checkpoint",
         help="'scripted' replaces the low-level checkpoint by a striker aimed straight at each waypoint; "
         "global RL, which has no such stand-in, is then skipped")
-    fields = {"config": arguments.add_config_flags(parser, (*arguments.PLANNER_FIELDS, "disturbance_threshold"))}
+    fields = {"config": arguments.add_config_flags(
+        parser, (*arguments.PLANNER_FIELDS, *arguments.PHYSICS_FIELDS, "disturbance_threshold"))}
     fields["frameworks"] = arguments.add_framework_flags(parser)
     physics = parser.add_argument_group("physics", "set on every scene evaluated, replacing what the scenes give "
                                         "(training ranges: friction 0.5 to 1.1, target 0.1 to 0.4 kg)")

@@ -81,7 +81,7 @@ def test_evaluate_cli_end_to_end_on_two_scenes(two_scene_runs, policy_files):
     assert "A* + low-level RL" in printed and "Global RL" in printed and "collision-free" in printed
     assert "62.5" in printed and "53.07" in printed and "6.06" in printed
     assert "Failed to import" not in printed
-    assert results.num_replicas == 2 and results.kind == records.RESULTS_KIND and results.schema_version == 2
+    assert results.num_replicas == 2 and results.kind == records.RESULTS_KIND and results.schema_version == records.SCHEMA_VERSION
     provenance = results.provenance
     assert provenance.command.startswith("python evaluate.py --scenes 2")
     assert provenance.machine.cpu and {"mujoco", "mujoco-mjx", "jax", "numpy"} <= set(provenance.machine.versions)

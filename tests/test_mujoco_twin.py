@@ -61,6 +61,17 @@ def test_model_has_the_scene_sizes(cluttered):
     m = cluttered.model
     np.testing.assert_allclose(m.geom("target_geom").size, np.array(CLUTTERED.target_size) / 2)
     np.testing.assert_allclose(m.geom("obstacle0_box").size, np.array(CLUTTERED.obstacles[0].size) / 2)
+    # The cylinder is MuJoCo's own: radius and half height.
+    assert m.geom("obstacle1_cylinder").type[0] == mujoco.mjtGeom.mjGEOM_CYLINDER
+    np.testing.assert_allclose(m.geom("obstacle1_cylinder").size[:2], [0.03, 0.025], rtol=1e-6)
+    assert m.body("target").mass[0] == pytest.approx(0.3)
+    assert m.body("obstacle0").mass[0] == pytest.approx(0.15)
+    assert m.geom("target_geom").friction[0] == pytest.approx(0.8)
+
+
+def test_the_prism_model_scales_its_hull_to_the_scene_s_cylinder():
+    m = MujocoStrikeEnv(CLUTTERED, cylinders="prism").model
+    assert m.geom("obstacle1_cylinder").type[0] == mujoco.mjtGeom.mjGEOM_MESH
     mesh = m.geom("obstacle1_cylinder").dataid[0]
     start, count = m.mesh_vertadr[mesh], m.mesh_vertnum[mesh]
     vertices = m.mesh_vert[start : start + count].astype(float)
@@ -68,9 +79,8 @@ def test_model_has_the_scene_sizes(cluttered):
     # second moments: r^2 / 2 twice (two rims of 16 points) and (h / 2)^2 along the axis.
     moments = np.linalg.eigvalsh(np.cov(vertices.T, bias=True))
     np.testing.assert_allclose(moments, sorted([0.03**2 / 2, 0.03**2 / 2, 0.025**2]), rtol=1e-4)
-    assert m.body("target").mass[0] == pytest.approx(0.3)
-    assert m.body("obstacle0").mass[0] == pytest.approx(0.15)
-    assert m.geom("target_geom").friction[0] == pytest.approx(0.8)
+    with pytest.raises(ValueError, match="cylinders must be one of"):
+        MujocoStrikeEnv(CLUTTERED, cylinders="round")
 
 
 def test_objects_rest_where_the_scene_puts_them(cluttered):

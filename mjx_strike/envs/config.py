@@ -19,6 +19,10 @@ from mjx_strike.sim.options import DEFAULT_WARP_GRAPH_MODE, IMPLS, INTEGRATORS, 
 # on slide servos; "arm", the whole UR5 on its joint servos, as the plain-MuJoCo twin simulates it.
 ROBOTS = ("tip", "arm")
 
+# How plain MuJoCo models a cylindrical obstacle: its cylinder geom, or the 16-sided prism that
+# MJX-JAX must use (it cannot collide boxes with cylinders).
+CYLINDER_GEOMS = ("primitive", "prism")
+
 
 def _ordered_range(value) -> str | None:
     low, high = value

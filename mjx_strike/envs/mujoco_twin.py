@@ -16,6 +16,9 @@ The set points of the moves between strokes are smoothed so that the arm is at r
 begins, as the MJX tip is. A strike is not executed, and says why, when a waypoint is outside the
 arm's workspace ("unreachable") or when the tip would come down on an obstacle ("blocked"; MJX
 would place its tip inside that obstacle).
+
+Cylindrical obstacles are MuJoCo's cylinder geoms (``cylinders="primitive"``, plain MuJoCo collides
+them with boxes as MuJoCo Warp does), or the 16-sided prisms MJX-JAX simulates (``"prism"``).
 """
 
 from __future__ import annotations
@@ -35,7 +38,7 @@ from mjx_strike.core.poses import free_joint_qpos, yaw_of_quaternion
 from mjx_strike.core.rules import strike_outcome
 from mjx_strike.core.shapes import KIND_OF_SHAPE, ShapeKind
 from mjx_strike.envs import observation
-from mjx_strike.envs.config import EnvConfig
+from mjx_strike.envs.config import CYLINDER_GEOMS, EnvConfig
 from mjx_strike.scene.schema import ObjectDefaults, Scene, SceneError
 from mjx_strike.sim import model as model_lib
 
@@ -201,8 +204,11 @@ class MujocoStrikeEnv:
         solver_iterations: int = model_lib.ARM_SOLVER_ITERATIONS,
         frame_hook: Callable[[mujoco.MjModel, mujoco.MjData], None] | None = None,
         frame_every: int = 4,
+        cylinders: str = "primitive",
     ):
         config.validate()
+        if cylinders not in CYLINDER_GEOMS:
+            raise ValueError(f"cylinders must be one of {CYLINDER_GEOMS}, got {cylinders!r}")
         if not transfer_speed > 0:
             raise ValueError(f"transfer_speed must be positive, got {transfer_speed}")
         if dwell_time < 0:
@@ -211,7 +217,8 @@ class MujocoStrikeEnv:
         self.config = config
         self.params, self._start_target, self._start_obstacles = scene_to_params(scene, defaults)
         self.model = model_lib.full_model(
-            with_obstacles=bool(scene.obstacles), params=self.params, solver_iterations=solver_iterations
+            with_obstacles=bool(scene.obstacles), params=self.params, solver_iterations=solver_iterations,
+            primitive_cylinders=cylinders == "primitive",
         )
         self.index = model_lib.ModelIndex.of(self.model)
         self._switch_off_parked_geoms()

@@ -18,6 +18,8 @@ from mjx_strike.provenance import usable_cpus
 
 # The A* pipeline's settings: every command that runs it takes them.
 PLANNER_FIELDS = ("planner.collision_weight", "planner.clearance", "planner.margin", "waypoint_threshold")
+# How the episodes' physics is modelled: every command that runs episodes takes them.
+PHYSICS_FIELDS = ("cylinders",)
 
 
 def parse_with_fields(build_parser, argv=None) -> argparse.Namespace:
@@ -44,7 +46,7 @@ def add_scene_source(parser: argparse.ArgumentParser, shipped: bool, random_defa
                         help=f"seed of --random (default {seed_default}{seed_help})")
 
 
-def add_config_flags(parser: argparse.ArgumentParser, only=PLANNER_FIELDS) -> list[flags.FlagField]:
+def add_config_flags(parser: argparse.ArgumentParser, only=PLANNER_FIELDS + PHYSICS_FIELDS) -> list[flags.FlagField]:
     """The flags of ``EvaluationConfig``'s fields whose paths ``only`` holds."""
     return flags.add_flags(parser, EvaluationConfig, only=only)
 

@@ -12,7 +12,7 @@ from typing import Any
 from mjx_strike import flags
 from mjx_strike.core.rules import COLLISION_FREE_THRESHOLD
 from mjx_strike.decision.config import LookaheadConfig, PlannerConfig, ShieldConfig
-from mjx_strike.envs.config import EnvConfig
+from mjx_strike.envs.config import CYLINDER_GEOMS, EnvConfig
 from mjx_strike.scene.replicas import Perturbation
 from mjx_strike.scene.schema import ObjectDefaults
 
@@ -31,7 +31,8 @@ class EvaluationConfig:
     ``executable_fallback``: a policy that ranks its strikes plays its best executable one
     (``episodes.Episode.choose``). ``disturbance_threshold``: an episode in which an obstacle
     moved further than this is disturbed, and its success not collision-free. ``perturbation``:
-    how far replicas of a scene depart from it (``mjx_strike.scene.replicas``). ``planner``,
+    how far replicas of a scene depart from it (``mjx_strike.scene.replicas``). ``cylinders``: how
+    the twin models cylindrical obstacles (``envs.mujoco_twin``). ``planner``,
     ``lookahead`` and ``shield`` are the decision makers' settings (``decision.config``).
     """
 
@@ -50,6 +51,10 @@ class EvaluationConfig:
         metavar="METRES", check=flags.positive,
     )
     defaults: ObjectDefaults = ObjectDefaults()
+    cylinders: str = flags.option(
+        "primitive", "how the twin models cylindrical obstacles: MuJoCo's cylinder geom, or the 16-sided prism "
+        "MJX-JAX trains on", choices=CYLINDER_GEOMS,
+    )
     perturbation: Perturbation = Perturbation()
     lookahead: LookaheadConfig = flags.nested(LookaheadConfig(), prefix="lookahead-")
     shield: ShieldConfig = flags.nested(ShieldConfig(), prefix="shield-")

@@ -40,7 +40,8 @@ class Episode:
 
     def __init__(self, scene: Scene, task: str, config: EvaluationConfig, frame_hook: FrameHook | None = None):
         self.scene, self.config = scene, config
-        self.env = MujocoStrikeEnv(scene, config.env_config(task), config.defaults, frame_hook=frame_hook)
+        self.env = MujocoStrikeEnv(scene, config.env_config(task), config.defaults, frame_hook=frame_hook,
+                                   cylinders=config.cylinders)
         self.began = time.perf_counter()
         self.start_target, self.start_obstacles = self.env.object_poses()
         self.trace = [self.start_target[:2]]

@@ -26,7 +26,7 @@ from mjx_strike.scene import io as scene_io
 from mjx_strike.scene.schema import Scene
 from mjx_strike.serialization import to_json
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 RESULTS_KIND = "mjx_strike.evaluation.results"
 SELECTION_KIND = "mjx_strike.evaluation.selection"
 
@@ -334,12 +334,31 @@ def load_selection(path) -> SelectionTable:
 def _checked(path, data: dict, kind: str, cls):
     if data.get("kind") != kind:
         raise RecordError(f"{path}: not a {kind} file (kind {data.get('kind')!r})")
+    if data.get("schema_version") == 2:
+        data = upgrade_v2(data)
     if data.get("schema_version") != SCHEMA_VERSION:
         raise RecordError(f"{path}: schema version {data.get('schema_version')!r}, this code reads {SCHEMA_VERSION}")
     try:
         return from_json(cls, data)
     except RecordError as error:
         raise RecordError(f"{path}: {error}") from None
+
+
+# ------------------------------------------------------------------------ schema version 2
+# Schema 2 files were all scored with the cylinders as 16-sided prisms.
+V2_CYLINDERS = "prism"
+V2_NOTE = "upgraded from schema version 2, whose twin modelled every cylindrical obstacle as a 16-sided prism"
+
+
+def upgrade_v2(data: dict) -> dict:
+    """A results or selection file of schema version 2 in this schema's JSON form: its settings
+    name the prisms its cylinders were (a field schema 2 did not have), and a results file notes
+    the upgrade. Everything else is kept as it was."""
+    settings = {"cylinders": V2_CYLINDERS, **data.get("settings", {})}
+    upgraded = {**data, "settings": settings, "schema_version": SCHEMA_VERSION}
+    if data.get("kind") == RESULTS_KIND:
+        upgraded["notes"] = [*data.get("notes", ()), V2_NOTE]
+    return upgraded
 
 
 # ------------------------------------------------------------------------ schema version 1
@@ -378,7 +397,7 @@ def _v1_episode(raw: dict) -> EpisodeRecord:
 def _v1_settings(raw: dict) -> EvaluationConfig:
     planner = {field: raw[key] for key, field in _V1_PLANNER.items() if key in raw}
     settings = {key: value for key, value in raw.items() if key not in _V1_PLANNER}
-    defaults = to_json(EvaluationConfig())
+    defaults = {**to_json(EvaluationConfig()), "cylinders": V2_CYLINDERS}  # schema 1 had prisms too
     return from_json(EvaluationConfig, {**defaults, **settings, "planner": {**defaults["planner"], **planner}})
 
 
