@@ -112,7 +112,8 @@ def prepare(args, video_backend, tried) -> EvaluationRun:
     from mjx_strike.scene.io import scenes_to_json
 
     config = arguments.evaluation_config(args, args.fields["config"], args.fields["frameworks"], args.frameworks)
-    scenes = scene_set(args.scene_file, args.random, args.seed, args.scenes)  # validated as read or drawn
+    # Validated as read or drawn.
+    scenes = scene_set(args.scene_file, args.random, args.seed, args.scenes, args.validation)
     scenes = with_physics(scenes, args.friction, args.target_mass, args.obstacle_mass)
     check_model_fits(scenes)
     runner.check_memory(len(scenes), args.replicas, args.workers, args.frameworks, config)
@@ -152,7 +153,8 @@ def prepare(args, video_backend, tried) -> EvaluationRun:
     if finished:
         notes.append(f"--resume: {len(finished)} finished episodes taken from {log_path}")
     check_outputs([*files.all(), log_path])
-    scene_file = args.scene_file if args.scene_file else (None if args.random else Path(SCENES_PATH))
+    generated = args.random or args.validation
+    scene_file = args.scene_file if args.scene_file else (None if generated else Path(SCENES_PATH))
     inputs = prepared.inputs + ((provenance.input_file("scenes", scene_file),) if scene_file else ())
     return EvaluationRun(config, scenes, prepared, notes, recorders, files, log_path, identity, finished, inputs)
 

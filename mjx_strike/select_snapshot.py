@@ -3,6 +3,7 @@
     python train.py --agent lowlevel --keep-snapshots --out runs/lowlevel
     python select_snapshot.py runs/lowlevel                     # 100 random scenes, seed 2, 2 replicas
     python select_snapshot.py runs/global --replicas 4 --metric collision_free_success
+    python select_snapshot.py runs/global --validation 60       # layouts unlike training's
     python select_snapshot.py runs/lowlevel --scene-file my_validation.json --collision-weight 1 --planner-clearance 0
 
 Every snapshot whose training evaluation is within --training-margin of the run's best runs its
@@ -85,8 +86,8 @@ def prepare(args) -> SelectionRun:
     from mjx_strike.files import check_outputs
 
     config = arguments.evaluation_config(args, args.fields)
-    random = None if args.scene_file else args.random
-    scenes = scene_set(args.scene_file, random, args.seed)
+    random = None if args.scene_file or args.validation else args.random
+    scenes = scene_set(args.scene_file, random, args.seed, validation=args.validation)
     check_model_fits(scenes)
     snapshots = selection.run_snapshots(args.run)
     runner.check_memory(len(scenes), args.replicas, args.workers, [registry.of_agent(snapshots[0].agent).name], config)
@@ -98,7 +99,12 @@ def prepare(args) -> SelectionRun:
     if random is not None and args.seed == REPORTED_RANDOM_SEED:
         notes.append(f"--seed {args.seed} draws the random scenes the README reports: a policy chosen on them "
                      "makes those figures optimistic")
-    source = str(args.scene_file) if args.scene_file else f"--random {random} --seed {args.seed}"
+    if args.scene_file:
+        source = str(args.scene_file)
+    elif args.validation:
+        source = f"--validation {args.validation} --seed {args.seed}"
+    else:
+        source = f"--random {random} --seed {args.seed}"
     identity = {"scenes": [scene.name for scene in scenes], "source": source, "replicas": args.replicas,
                 "settings": records.to_json(config)}
     log_path = work_log.log_path(args.json, "snapshots")

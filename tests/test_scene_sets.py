@@ -2,10 +2,23 @@
 
 
 import numpy as np
+import pytest
 
-from mjx_strike.decision.planner import plan_path, straight_path_blocked
-from mjx_strike.evaluation.scene_sets import SCENES_PATH, check_scenes, make_scenes
+from mjx_strike.core.shapes import TABLE_HALF_EXTENT
+from mjx_strike.decision.planner import collision_model, plan_path, straight_path_blocked
+from mjx_strike.evaluation.scene_sets import (
+    BESIDE_MARGIN,
+    EDGE_GOAL_DISTANCE,
+    SCENES_PATH,
+    TOUCHING_GAP,
+    VALIDATION_KINDS,
+    check_scenes,
+    make_scenes,
+    make_validation_scenes,
+    scene_set,
+)
 from mjx_strike.scene.io import load_scenes
+from mjx_strike.scene.schema import footprints_overlap
 
 
 def test_shipped_scenes_block_most_straight_paths():
@@ -29,3 +42,40 @@ def test_make_scenes_is_reproducible_and_blocks_as_asked():
     assert not any(
         straight_path_blocked(s) for s in make_scenes(3, 1, blocked_fraction=0.0)
     )
+
+
+def _segment_distance(start, goal, point):
+    start, goal, point = map(np.asarray, (start, goal, point))
+    line = goal - start
+    fraction = np.clip((point - start) @ line / (line @ line), 0.0, 1.0)
+    return float(np.linalg.norm(point - (start + fraction * line)))
+
+
+def test_validation_scenes_are_the_layouts_training_never_draws():
+    """Each kind in turn: an obstacle just outside its collision radius of the straight path
+    (training's blocking ones stand well inside it), a goal 5-12 cm from an edge, two obstacles
+    whose footprints are a millimetre apart; valid, with an A* path, the same for the same seed."""
+    scenes = make_validation_scenes(12, seed=4)
+    assert [s.name for s in scenes] == [f"v{i:02d}" for i in range(1, 13)]
+    assert make_validation_scenes(12, seed=4) == scenes and make_validation_scenes(12, seed=5) != scenes
+    check_scenes(scenes)
+    for index, scene in enumerate(scenes):
+        plan_path(scene)
+        kind = VALIDATION_KINDS[index % 3]
+        first, second = scene.obstacles
+        if kind == "beside":
+            radius = float(collision_model(scene)[1][0])
+            distance = _segment_distance(scene.target_pose[:2], scene.goal[:2], first.pose[:2])
+            assert radius <= distance <= radius + BESIDE_MARGIN[1] + 1e-9
+        elif kind == "edge_goal":
+            from_edge = TABLE_HALF_EXTENT - max(abs(scene.goal[0]), abs(scene.goal[1]))
+            assert EDGE_GOAL_DISTANCE[0] - 1e-9 <= from_edge <= EDGE_GOAL_DISTANCE[1] + 1e-9
+        else:
+            assert first.pose[2] == second.pose[2]
+            gap = np.linalg.norm(np.subtract(first.pose[:2], second.pose[:2]))
+            reach = sum(o.size[0] if o.shape == "cylinder" else o.size[0] / 2 for o in (first, second))
+            assert gap == pytest.approx(reach + TOUCHING_GAP, abs=1e-9)
+            assert not footprints_overlap(first.footprint, second.footprint)
+    with pytest.raises(ValueError, match="--validation needs at least 1 scene"):
+        scene_set(validation=0)
+    assert scene_set(validation=3, seed=4) == scenes[:3]

@@ -33,8 +33,8 @@ def parse_with_fields(build_parser, argv=None) -> argparse.Namespace:
 
 def add_scene_source(parser: argparse.ArgumentParser, shipped: bool, random_default: int | None = None,
                      seed_default: int = 0, seed_help: str = "") -> None:
-    """--scene-file and --random with its --seed, and with ``shipped`` --scenes (the first N
-    shipped scenes); at most one source."""
+    """--scene-file, --random and --validation with their --seed, and with ``shipped`` --scenes
+    (the first N shipped scenes); at most one source."""
     source = parser.add_mutually_exclusive_group()
     if shipped:
         source.add_argument("--scenes", type=int, metavar="N", help="the first N shipped scenes (default 12)")
@@ -42,6 +42,10 @@ def add_scene_source(parser: argparse.ArgumentParser, shipped: bool, random_defa
     shown = "" if random_default is None else f" (default {random_default})"
     source.add_argument("--random", type=int, default=random_default, metavar="N",
                         help=f"N generated scenes (see --seed){shown}")
+    source.add_argument("--validation", type=int, metavar="N",
+                        help="N generated validation scenes, built unlike training's layouts (an obstacle just "
+                        "beside the straight path, a goal near the edge, obstacles touching; see --seed): for "
+                        "choosing among policies, never for reporting")
     parser.add_argument("--seed", type=int, default=seed_default,
                         help=f"seed of --random (default {seed_default}{seed_help})")
 

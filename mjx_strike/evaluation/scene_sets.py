@@ -1,4 +1,5 @@
-"""The scene sets an evaluation runs: the shipped scenes and generated random ones.
+"""The scene sets an evaluation runs: the shipped scenes, generated random ones, and generated
+validation scenes unlike anything training draws.
 
 The shipped ``paper12.json`` is ``make_scenes(12, seed=12, prefix="s")`` rounded to 0.1 mm and
 1e-4 rad: ten of its twelve straight paths are blocked.
@@ -14,8 +15,9 @@ from importlib import resources
 import numpy as np
 
 from mjx_strike.core import layouts
+from mjx_strike.core.shapes import TABLE_HALF_EXTENT
 from mjx_strike.decision import astar
-from mjx_strike.decision.planner import plan_path, straight_path_blocked
+from mjx_strike.decision.planner import collision_model, plan_path, straight_path_blocked
 from mjx_strike.envs.mujoco_twin import scene_to_params
 from mjx_strike.scene import schema as scene_lib
 from mjx_strike.scene.io import load_scenes
@@ -106,6 +108,99 @@ def make_scenes(count: int, seed: int, blocked_fraction: float = 5 / 6, prefix: 
     return scenes
 
 
+# The kinds of validation scene, drawn in turn: an obstacle just beside the straight path (outside
+# its collision radius, where training's blocking obstacles stand inside it), a goal near the
+# table's edge, two obstacles touching each other astride the straight path.
+VALIDATION_KINDS = ("beside", "edge_goal", "touching")
+# How far beyond its collision radius a "beside" obstacle stands from the straight path (metres).
+BESIDE_MARGIN = (0.0, 0.02)
+# How far an "edge_goal" goal's centre is from the nearest edge (metres).
+EDGE_GOAL_DISTANCE = (0.05, 0.12)
+# The gap between two "touching" obstacles' footprints (metres).
+TOUCHING_GAP = 0.001
+
+
+def _half_extent(obstacle_size, shape: str) -> float:
+    """Half the obstacle's footprint along its own x axis."""
+    return obstacle_size[0] if shape == "cylinder" else obstacle_size[0] / 2
+
+
+def _validation_layout(rng, kind: str):
+    """(start [2], goal [2]) of a validation scene of ``kind``, or None where it leaves the table."""
+    if kind == "edge_goal":
+        goal = rng.uniform(-_START_LIMIT, _START_LIMIT, 2)
+        axis = int(rng.integers(2))
+        goal[axis] = rng.choice([-1.0, 1.0]) * (TABLE_HALF_EXTENT - rng.uniform(*EDGE_GOAL_DISTANCE))
+        heading = rng.uniform(-math.pi, math.pi)
+        start = goal + rng.uniform(*layouts.GOAL_DISTANCE) * np.array([math.cos(heading), math.sin(heading)])
+        return None if np.any(np.abs(start) > _START_LIMIT) else (start, goal)
+    start = rng.uniform(-_START_LIMIT, _START_LIMIT, 2)
+    heading = rng.uniform(-math.pi, math.pi)
+    goal = start + rng.uniform(*layouts.GOAL_DISTANCE) * np.array([math.cos(heading), math.sin(heading)])
+    return None if np.any(np.abs(goal) > _START_LIMIT) else (start, goal)
+
+
+def _try_validation_scene(rng, name: str, kind: str) -> Scene | None:
+    layout = _validation_layout(rng, kind)
+    if layout is None:
+        return None
+    start, goal = layout
+    line = goal - start
+    normal = np.array([-line[1], line[0]]) / np.linalg.norm(line)
+    along = start + rng.uniform(*layouts.BLOCKING_ALONG) * line
+    yaws = rng.uniform(-math.pi, math.pi, 4)
+    first = _generated_obstacle(rng, (float(along[0]), float(along[1]), float(yaws[2])))
+    second = _generated_obstacle(rng, (0.0, 0.0, 0.0))
+    target_size = tuple(float(rng.uniform(*bounds)) for bounds in scene_lib.TARGET_SIZE_RANGES.values())
+    probe = Scene(name, target_size, (float(start[0]), float(start[1]), float(yaws[0])),
+                  (float(goal[0]), float(goal[1]), float(yaws[1])), (first,))
+    if kind == "beside":
+        radius = float(collision_model(probe)[1][0])
+        xy = along + rng.choice([-1.0, 1.0]) * (radius + rng.uniform(*BESIDE_MARGIN)) * normal
+        first = dataclasses.replace(first, pose=(float(xy[0]), float(xy[1]), first.pose[2]))
+    if kind == "touching":
+        # Both turned alike and side by side along their common x axis, a hair apart.
+        yaw = float(yaws[2])
+        reach = _half_extent(first.size, first.shape) + _half_extent(second.size, second.shape) + TOUCHING_GAP
+        xy = along + reach * np.array([math.cos(yaw), math.sin(yaw)])
+        second = dataclasses.replace(second, pose=(float(xy[0]), float(xy[1]), yaw))
+    else:
+        xy = rng.uniform(-0.2, 0.2, 2)
+        second = dataclasses.replace(second, pose=(float(xy[0]), float(xy[1]), float(yaws[3])))
+    scene = dataclasses.replace(probe, obstacles=(first, second))
+    try:
+        scene_lib.validate_scene(scene)
+        plan_path(scene)
+    except (SceneError, astar.NoPathError):
+        return None
+    if kind == "beside":
+        centers, radii = collision_model(scene)
+        if abs(float(normal @ (centers[0] - start))) < radii[0]:
+            return None
+    return scene
+
+
+def make_validation_scenes(count: int, seed: int, prefix: str = "v") -> list[Scene]:
+    """``count`` valid scenes built unlike the training layouts (``VALIDATION_KINDS`` in turn),
+    the same for the same seed, named prefix01, prefix02...: for choosing among snapshots on
+    layouts training never drew, never for reporting. Every scene has an A* path."""
+    if count < 1:
+        raise ValueError(f"count must be at least 1, got {count}")
+    rng = np.random.default_rng(seed)
+    scenes = []
+    for index in range(count):
+        name = f"{prefix}{index + 1:02d}"
+        kind = VALIDATION_KINDS[index % len(VALIDATION_KINDS)]
+        for _ in range(10_000):
+            scene = _try_validation_scene(rng, name, kind)
+            if scene is not None:
+                scenes.append(scene)
+                break
+        else:
+            raise SceneError(f"scene {name!r}: no valid {kind} scene found in 10000 draws")
+    return scenes
+
+
 def check_scenes(scenes: Sequence[Scene]) -> None:
     """Raise SceneError (naming the scene) for a scene the evaluation cannot run: invalid, or
     with more obstacles than the model has slots."""
@@ -121,10 +216,12 @@ def check_model_fits(scenes: Sequence[Scene]) -> None:
         scene_to_params(scene)
 
 
-def scene_set(scene_file=None, random: int | None = None, seed: int = 0, shipped: int | None = None) -> list[Scene]:
-    """The scenes of a scene file, or ``random`` generated ones from ``seed``, or else the first
-    ``shipped`` (default 12) shipped ones; ValueError naming the problem (a file that cannot be
-    read or holds no scenes, a count out of range), SceneError for an invalid file."""
+def scene_set(scene_file=None, random: int | None = None, seed: int = 0, shipped: int | None = None,
+              validation: int | None = None) -> list[Scene]:
+    """The scenes of a scene file, or ``random`` generated ones from ``seed``, or ``validation``
+    generated validation ones from ``seed``, or else the first ``shipped`` (default 12) shipped
+    ones; ValueError naming the problem (a file that cannot be read or holds no scenes, a count
+    out of range), SceneError for an invalid file."""
     if scene_file is not None:
         try:
             scenes = load_scenes(scene_file)
@@ -137,6 +234,10 @@ def scene_set(scene_file=None, random: int | None = None, seed: int = 0, shipped
         if random < 1:
             raise ValueError(f"--random needs at least 1 scene, got {random}")
         return make_scenes(random, seed)
+    if validation is not None:
+        if validation < 1:
+            raise ValueError(f"--validation needs at least 1 scene, got {validation}")
+        return make_validation_scenes(validation, seed)
     return shipped_scenes(12 if shipped is None else shipped)
 
 
