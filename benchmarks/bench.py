@@ -236,6 +236,7 @@ def main(argv=None):
 
 
 def run(args, argv) -> int:
+    source = provenance.git_state()  # the code that is timed, whatever the checkout becomes
     device = jax.devices()[0]
     settings = {
         "impl": args.impl,
@@ -270,7 +271,7 @@ def run(args, argv) -> int:
         "settings": settings,
         "device": device.device_kind,
         "platform": device.platform,
-        "provenance": serialization.to_json(provenance.stamp(command)),
+        "provenance": serialization.to_json(provenance.stamp(command, source=source)),
     }
     log = work_log.WorkLog(log_path, ROWS_KIND, identity, keep=bool(results), about=command) if args.out else None
     measured = {row_key(r["impl"], r["warp_graph_mode"], r["case"], r["num_envs"]) for r in results}

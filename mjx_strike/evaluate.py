@@ -188,6 +188,7 @@ def run(args) -> int:
     from mjx_strike.evaluation.records import to_json
 
     command = " ".join(["python evaluate.py", *map(shlex.quote, args.argv)])
+    source = provenance.git_state()  # the code that runs the episodes, whatever the checkout becomes
     replays = {}
     if args.viewer is not None:
         from mjx_strike.pictures.viewer import ReplayRecorder
@@ -196,7 +197,7 @@ def run(args) -> int:
 
     def finish(results, partial: bool):
         results = dataclasses.replace(results, notes=tuple(job.notes),
-                                      provenance=provenance.stamp(command, job.inputs))
+                                      provenance=provenance.stamp(command, job.inputs, source))
         print("\n" + report.format_table(results))
         return results, write_results(job.files, results, None if partial else job.recorders)
 

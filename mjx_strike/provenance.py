@@ -172,8 +172,10 @@ def now() -> str:
     return datetime.now(UTC).isoformat(timespec="seconds")
 
 
-def stamp(command: str, inputs=()) -> Provenance:
-    """The provenance of a result made now by ``command`` from ``inputs`` (InputFiles)."""
-    commit, dirty = git_state()
+def stamp(command: str, inputs=(), source: tuple[str | None, bool | None] | None = None) -> Provenance:
+    """The provenance of a result made now by ``command`` from ``inputs`` (InputFiles). ``source``
+    is the ``git_state()`` taken when the work began (the checkout may change while it runs);
+    None takes it now."""
+    commit, dirty = git_state() if source is None else source
     return Provenance(command=command, commit=commit, dirty=dirty, machine=machine(), inputs=tuple(inputs),
                       created_at=now())

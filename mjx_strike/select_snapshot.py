@@ -147,6 +147,7 @@ def run(args) -> int:
     for note in job.notes:
         print(f"note: {note}")
     command = " ".join(["python select_snapshot.py", *map(shlex.quote, args.argv)])
+    source = provenance.git_state()  # the code that validates, whatever the checkout becomes
     log = work_log.WorkLog(job.log_path, SNAPSHOTS_KIND, job.identity, keep=bool(job.finished),
                            about=f"{len(job.candidates)} snapshots of {args.run} on {job.scene_source}")
     rows = []
@@ -158,7 +159,7 @@ def run(args) -> int:
             run=provenance.shown_path(args.run), framework=registry.of_agent(job.candidates[0].agent).name,
             metric=job.metric, training_margin=args.training_margin, scene_source=job.scene_source,
             scene_names=tuple(scene.name for scene in job.scenes), num_replicas=args.replicas, settings=job.config,
-            snapshots=tuple(rows), chosen=chosen, partial=partial, provenance=provenance.stamp(command, inputs),
+            snapshots=tuple(rows), chosen=chosen, partial=partial, provenance=provenance.stamp(command, inputs, source),
         )
 
     print(f"\n{'strikes':>9} | training | success [95 % interval] | collision-free | Average APD x 1e-3")

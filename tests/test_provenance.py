@@ -40,3 +40,27 @@ def test_inputs_are_named_by_their_sha256_and_shown_without_the_machines_paths(t
     assert provenance.shown_path(tmp_path / "runs" / "s.json") == "runs/s.json"
     stamp = provenance.stamp("python evaluate.py --scenes 1")
     assert stamp.machine.versions["mjx_strike"] and stamp.machine.cpu_count >= 1 and stamp.created_at
+
+
+def test_a_results_file_names_the_checkout_its_run_began_from(tmp_path, monkeypatch):
+    """The checkout may change while episodes run (a commit, an edit): the file names the code
+    that ran them, taken at the start, not the checkout it was written from."""
+    from mjx_strike import evaluate
+    from mjx_strike.evaluation import records, runner
+
+    checkout = {"state": ("a" * 40, False)}
+    monkeypatch.setattr(provenance, "git_state", lambda *args: checkout["state"])
+    run_episodes = runner.evaluate
+
+    def committed_meanwhile(*args, **kwargs):
+        results = run_episodes(*args, **kwargs)
+        checkout["state"] = ("b" * 40, True)
+        return results
+
+    monkeypatch.setattr(runner, "evaluate", committed_meanwhile)
+    out = tmp_path / "r.json"
+    argv = ["--scenes", "1", "--replicas", "1", "--frameworks", "astar_lowlevel", "--policy", "scripted",
+            "--workers", "1", "--no-progress", "--json", str(out)]
+    assert evaluate.main(argv) == 0
+    written = records.load_results(out).provenance
+    assert (written.commit, written.dirty) == ("a" * 40, False)
