@@ -1,6 +1,7 @@
 """``evaluate.py --viewer``: without a screen it stops at once with one line and exit 2; the
 frames it would replay are recorded from a real episode."""
 
+import numpy as np
 import pytest
 
 from mjx_strike import evaluate as evaluate_cli
@@ -37,3 +38,7 @@ def test_the_replay_recorder_keeps_every_frame_of_an_episode():
     # The target moved between the first frame and the last.
     assert abs(recorder.frames[-1] - recorder.frames[0]).max() > 0.01
     assert record.strikes >= 1
+    # The replay waits what the simulation took between frames: the hook's every 4 substeps.
+    intervals = recorder.intervals()
+    assert len(intervals) == len(recorder.frames)
+    np.testing.assert_allclose(intervals, 4 * recorder.model.opt.timestep, rtol=1e-6)

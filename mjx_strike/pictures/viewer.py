@@ -19,9 +19,6 @@ import time
 
 import numpy as np
 
-# Seconds of simulated time between recorded frames: the twin calls a frame hook every 4
-# substeps of 5 ms.
-FRAME_SECONDS = 0.02
 # The planned path's markers: radius (m) and height above the table top (m).
 MARKER_RADIUS = 0.004
 MARKER_HEIGHT = 0.002
@@ -44,15 +41,24 @@ def display_problem() -> str | None:
 
 
 class ReplayRecorder:
-    """A frame hook that keeps the model and a copy of ``qpos`` at every call."""
+    """A frame hook that keeps the model, and a copy of ``qpos`` with the simulated time at every
+    call."""
 
     def __init__(self):
         self.model = None
         self.frames: list[np.ndarray] = []
+        self.times: list[float] = []
 
     def __call__(self, model, data) -> None:
         self.model = model
         self.frames.append(data.qpos.copy())
+        self.times.append(float(data.time))
+
+    def intervals(self) -> np.ndarray:
+        """Simulated seconds from each frame to the next; the last, back to the first, as the one
+        before it."""
+        gaps = np.diff(self.times)
+        return np.append(gaps, gaps[-1] if len(gaps) else 0.0)
 
 
 def _draw_path(scene, path, table_top: float) -> None:
@@ -87,6 +93,7 @@ def replay(episodes: dict[str, tuple[ReplayRecorder, list]], speed: float = 1.0)
         with mujoco.viewer.launch_passive(model, data) as viewer:
             with viewer.lock():
                 _draw_path(viewer.user_scn, np.asarray(path, float).reshape(-1, 2), table_top)
+            intervals = recorder.intervals()
             index = 0
             while viewer.is_running():
                 began = time.perf_counter()
@@ -94,8 +101,8 @@ def replay(episodes: dict[str, tuple[ReplayRecorder, list]], speed: float = 1.0)
                     data.qpos[:] = recorder.frames[index]
                     mujoco.mj_forward(model, data)
                 viewer.sync()
+                time.sleep(max(0.0, intervals[index] / speed - (time.perf_counter() - began)))
                 index = (index + 1) % len(recorder.frames)
-                time.sleep(max(0.0, FRAME_SECONDS / speed - (time.perf_counter() - began)))
 
 
 def _table_top(model) -> float:
