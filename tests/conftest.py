@@ -1,5 +1,6 @@
 """Fixtures shared by several test modules, and the session's compilation cache."""
 
+import contextlib
 import os
 import shutil
 import signal
@@ -40,6 +41,31 @@ def pytest_unconfigure(config):
     if _cache_directory:
         del os.environ["JAX_COMPILATION_CACHE_DIR"], os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"]
         shutil.rmtree(_cache_directory, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def cli_matmul_precision():
+    """The matrix-product precision ``train.py`` sets for its whole process, set meanwhile: it is
+    part of what a compiled program is cached under, so that a module's training fixtures and the
+    in-process command's chunks are one program, compiled once, whichever runs first."""
+    previous = jax.config.jax_default_matmul_precision
+    jax.config.update("jax_default_matmul_precision", "highest")
+    try:
+        yield
+    finally:
+        jax.config.update("jax_default_matmul_precision", previous)
+
+
+def run_all_chunks(trainer, seed: int = 0):
+    """Every chunk of ``trainer``'s config from ``seed``: (the states, the fresh one first, and
+    each chunk's metrics on the host)."""
+    state = trainer.init(jax.random.PRNGKey(seed))
+    states, metrics = [state], []
+    for _ in range(trainer.config.num_chunks):
+        state, chunk_metrics = trainer.run_chunk(state)
+        states.append(state)
+        metrics.append(jax.device_get(chunk_metrics))
+    return states, metrics
 
 
 @pytest.fixture(scope="session")

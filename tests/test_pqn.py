@@ -8,6 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import cli_matmul_precision, run_all_chunks
 
 from mjx_strike import flags
 from mjx_strike import train as train_cli
@@ -29,12 +30,9 @@ TINY_FLAGS = [
 
 
 @pytest.fixture(scope="module", autouse=True)
-def cli_matmul_precision():
-    """``train.py``'s process-wide precision, so that the fixtures and the command share programs."""
-    previous = jax.config.jax_default_matmul_precision
-    jax.config.update("jax_default_matmul_precision", "highest")
-    yield
-    jax.config.update("jax_default_matmul_precision", previous)
+def train_py_precision():
+    with cli_matmul_precision():
+        yield
 
 
 def reference_lambda_returns(reward, next_value, terminal, done, valid, discount, td_lambda):
@@ -164,13 +162,7 @@ def trainer():
 
 @pytest.fixture(scope="module")
 def trained(trainer):
-    state = trainer.init(jax.random.PRNGKey(0))
-    states, metrics = [state], []
-    for _ in range(TINY.num_chunks):
-        state, chunk_metrics = trainer.run_chunk(state)
-        states.append(state)
-        metrics.append(jax.device_get(chunk_metrics))
-    return states, metrics
+    return run_all_chunks(trainer)
 
 
 def test_pqn_chunks_learn_from_their_own_strikes_without_a_buffer(trained):
@@ -190,11 +182,10 @@ def test_pqn_chunks_learn_from_their_own_strikes_without_a_buffer(trained):
 
 
 def test_pqn_training_repeats_with_its_seed(trainer, trained):
-    state = trainer.init(jax.random.PRNGKey(0))
-    for _ in range(TINY.num_chunks):
-        state, _ = trainer.run_chunk(state)
-    for a, b in zip(jax.tree.leaves(state.learner), jax.tree.leaves(trained[0][-1].learner), strict=True):
+    again, metrics = run_all_chunks(trainer)
+    for a, b in zip(jax.tree.leaves(again[-1].learner), jax.tree.leaves(trained[0][-1].learner), strict=True):
         np.testing.assert_array_equal(a, b)
+    assert metrics == trained[1]
 
 
 def test_train_py_trains_by_pqn_resumes_and_ships_a_layernorm_policy(tmp_path, trainer, trained, capsys):

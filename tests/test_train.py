@@ -17,6 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import cli_matmul_precision, run_all_chunks
 from flax import serialization
 
 from mjx_strike import files, flags
@@ -119,14 +120,9 @@ def scripted_evaluation_start(state, env_config, edge_envs):
 
 
 @pytest.fixture(scope="module", autouse=True)
-def cli_matmul_precision():
-    """The matrix-product precision ``train.py`` sets for its whole process, set for this module
-    too: it is part of what a compiled program is cached under, so that the fixtures' chunks and
-    the in-process command's are one program, compiled once, whichever test calls the command first."""
-    previous = jax.config.jax_default_matmul_precision
-    jax.config.update("jax_default_matmul_precision", "highest")
-    yield
-    jax.config.update("jax_default_matmul_precision", previous)
+def train_py_precision():
+    with cli_matmul_precision():
+        yield
 
 
 @pytest.fixture(scope="module")
@@ -137,13 +133,7 @@ def trainer():
 @pytest.fixture(scope="module")
 def trained(trainer):
     """Two chunks from seed 0: (states after each chunk, metrics of each chunk)."""
-    state = trainer.init(jax.random.PRNGKey(0))
-    states, metrics = [state], []
-    for _ in range(TINY.num_chunks):
-        state, chunk_metrics = trainer.run_chunk(state)
-        states.append(state)
-        metrics.append(jax.device_get(chunk_metrics))
-    return states, metrics
+    return run_all_chunks(trainer)
 
 
 @pytest.fixture(scope="module")

@@ -91,20 +91,35 @@ def make_scenes(count: int, seed: int, blocked_fraction: float = 5 / 6, prefix: 
     (:func:`straight_path_blocked`), in the others the straight path is free. Every scene has an
     A* path. Friction and masses are left to the evaluation defaults.
     """
+    def draw(rng, index, name):
+        blocked = bool(rng.random() < blocked_fraction)
+        return lambda: _try_generated_scene(rng, name, blocked)
+
+    return _draw_scenes(count, seed, prefix, draw)
+
+
+# Draws of one scene before a scene set gives up.
+SCENE_DRAWS = 10_000
+
+
+def _draw_scenes(count: int, seed: int, prefix: str, draw) -> list[Scene]:
+    """``count`` scenes named prefix01, prefix02... from one generator of ``seed``;
+    ``draw(rng, index, name)`` gives a function returning a valid scene or None, tried until it
+    gives one."""
     if count < 1:
         raise ValueError(f"count must be at least 1, got {count}")
     rng = np.random.default_rng(seed)
     scenes = []
     for index in range(count):
         name = f"{prefix}{index + 1:02d}"
-        blocked = bool(rng.random() < blocked_fraction)
-        for _ in range(10_000):
-            scene = _try_generated_scene(rng, name, blocked)
+        attempt = draw(rng, index, name)
+        for _ in range(SCENE_DRAWS):
+            scene = attempt()
             if scene is not None:
                 scenes.append(scene)
                 break
         else:
-            raise SceneError(f"scene {name!r}: no valid scene found in 10000 draws")
+            raise SceneError(f"scene {name!r}: no valid scene found in {SCENE_DRAWS} draws")
     return scenes
 
 
@@ -184,21 +199,11 @@ def make_validation_scenes(count: int, seed: int, prefix: str = "v") -> list[Sce
     """``count`` valid scenes built unlike the training layouts (``VALIDATION_KINDS`` in turn),
     the same for the same seed, named prefix01, prefix02...: for choosing among snapshots on
     layouts training never drew, never for reporting. Every scene has an A* path."""
-    if count < 1:
-        raise ValueError(f"count must be at least 1, got {count}")
-    rng = np.random.default_rng(seed)
-    scenes = []
-    for index in range(count):
-        name = f"{prefix}{index + 1:02d}"
+    def draw(rng, index, name):
         kind = VALIDATION_KINDS[index % len(VALIDATION_KINDS)]
-        for _ in range(10_000):
-            scene = _try_validation_scene(rng, name, kind)
-            if scene is not None:
-                scenes.append(scene)
-                break
-        else:
-            raise SceneError(f"scene {name!r}: no valid {kind} scene found in 10000 draws")
-    return scenes
+        return lambda: _try_validation_scene(rng, name, kind)
+
+    return _draw_scenes(count, seed, prefix, draw)
 
 
 def check_scenes(scenes: Sequence[Scene]) -> None:
