@@ -116,7 +116,7 @@ def test_pqn_updates_move_the_taken_q_values_to_their_targets(lowlevel_layer_net
     for _ in range(200):
         state, metrics = update(state, batch)
     assert float(metrics["loss"]) < 0.1 * float(first["loss"])
-    q = networks.apply_q(network, pqn.online_variables(state), batch["obs"])[0]
+    q = networks.apply_q(network, dqn.online_variables(state), batch["obs"])[0]
     taken = np.take_along_axis(np.asarray(q), batch["action"][:, None], -1)[:, 0]
     assert np.mean(np.abs(taken - batch["target"])) < 0.01 and int(state.step) == 201
 

@@ -95,8 +95,9 @@ def network_variables(params, batch_stats) -> dict:
     return {"params": params, "batch_stats": batch_stats}
 
 
-def online_variables(train_state: TrainState) -> dict:
-    """The variables to act with: ``apply_q(network, online_variables(s), obs)``."""
+def online_variables(train_state) -> dict:
+    """The variables to act with: ``apply_q(network, online_variables(s), obs)``, of a state of
+    either learner (this one's or ``pqn.TrainState``: both hold ``params`` and ``batch_stats``)."""
     return network_variables(train_state.params, train_state.batch_stats)
 
 
@@ -133,6 +134,18 @@ def masked_huber_loss(predictions, targets, valid, delta, axis_name=None):
     return jax.lax.axis_size(axis_name) * jnp.sum(weights * losses) / count
 
 
+def zero_where_invalid(tree, valid):
+    """``tree`` (leaves with a leading batch axis) with the items where ``valid`` is False zeroed:
+    masking a loss alone is not enough, as a NaN input still turns the masked gradient into
+    0 * NaN = NaN."""
+
+    def zeroed(x):
+        keep = valid.reshape(valid.shape + (1,) * (x.ndim - 1))
+        return jnp.where(keep, x, jnp.zeros((), x.dtype))
+
+    return jax.tree_util.tree_map(zeroed, tree)
+
+
 def neutralise_invalid(batch: dict) -> dict:
     """The batch with the invalid items replaced by finite dummies (zero
     observations and reward, terminal, action 0), with ``valid`` always present.
@@ -141,17 +154,12 @@ def neutralise_invalid(batch: dict) -> dict:
     gradient into 0 * NaN = NaN.
     """
     valid = jnp.asarray(batch.get("valid", jnp.ones_like(batch["reward"], bool)), bool)
-
-    def zero_where_invalid(x):
-        keep = valid.reshape(valid.shape + (1,) * (x.ndim - 1))
-        return jnp.where(keep, x, jnp.zeros((), x.dtype))
-
     return {
         **batch,
-        "obs": jax.tree_util.tree_map(zero_where_invalid, batch["obs"]),
-        "next_obs": jax.tree_util.tree_map(zero_where_invalid, batch["next_obs"]),
+        "obs": zero_where_invalid(batch["obs"], valid),
+        "next_obs": zero_where_invalid(batch["next_obs"], valid),
         "action": jnp.where(valid, batch["action"], 0).astype(jnp.int32),
-        "reward": zero_where_invalid(jnp.asarray(batch["reward"], jnp.float32)),
+        "reward": zero_where_invalid(jnp.asarray(batch["reward"], jnp.float32), valid),
         "terminal": jnp.where(valid, jnp.asarray(batch["terminal"], bool), True),
         "valid": valid,
     }

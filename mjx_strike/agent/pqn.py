@@ -60,11 +60,6 @@ def create_train_state(variables: dict, config: dqn.DQNConfig) -> TrainState:
     )
 
 
-def online_variables(train_state: TrainState) -> dict:
-    """The variables to act with: ``apply_q(network, online_variables(s), obs)``."""
-    return dqn.network_variables(train_state.params, train_state.batch_stats)
-
-
 def lambda_returns(reward, next_value, terminal, done, valid, discount: float, td_lambda: float):
     """λ-returns [T, N] of T strikes of N environments, the last bootstrapped from its next value.
 
@@ -98,9 +93,7 @@ def pqn_update(train_state: TrainState, batch: dict, network, config: dqn.DQNCon
     of the minibatch and the loss, gradients and metrics are averaged over that axis, so every
     device takes the same step."""
     valid = jnp.asarray(batch["valid"], bool)
-    obs = jax.tree_util.tree_map(
-        lambda x: jnp.where(valid.reshape(valid.shape + (1,) * (x.ndim - 1)), x, jnp.zeros((), x.dtype)), batch["obs"]
-    )
+    obs = dqn.zero_where_invalid(batch["obs"], valid)
     action = jnp.where(valid, batch["action"], 0).astype(jnp.int32)
     targets = jax.lax.stop_gradient(jnp.where(valid, batch["target"], 0.0))
 

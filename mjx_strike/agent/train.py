@@ -122,9 +122,8 @@ def checkpoint_tree(state: TrainerState) -> dict:
 
 
 def policy_variables(state: TrainerState) -> dict:
-    """The online network's variables, as ``networks.apply_q`` and ``save_policy`` take them (the
-    states of both learners hold them as ``params`` and ``batch_stats``)."""
-    return dqn.network_variables(state.learner.params, state.learner.batch_stats)
+    """The online network's variables, as ``networks.apply_q`` and ``save_policy`` take them."""
+    return dqn.online_variables(state.learner)
 
 
 def _state_specs(shapes: TrainerState, env: StrikeEnv) -> TrainerState:
@@ -315,10 +314,6 @@ def make_train(config: TrainConfig) -> TrainFunctions:
     def chunk(state: TrainerState) -> tuple[TrainerState, dict]:
         local_envs = config.num_envs // config.devices
         eval_variables = policy_variables(state)
-        if uses_replay:
-            learn_metrics_shape = jax.eval_shape(learn, state.learner, state.buffer, state.key)[1]
-        else:
-            learn_metrics_shape = None
 
         def iteration(carry, _):
             state, eval_state, tracker = carry
@@ -336,7 +331,9 @@ def make_train(config: TrainConfig) -> TrainFunctions:
                 if uses_replay:
                     item = transition.replay_item()
                 else:
-                    # The greedy value of the true next observation, by the network that acted.
+                    # The greedy value of the true next observation, by the network that acted: an
+                    # own forward pass, as the next strike acts on a fresh episode where this one
+                    # ended, and a truncated strike still bootstraps from where it went.
                     next_value = jnp.max(q_values(variables, transition.next_obs), axis=-1)
                     item = {"obs": transition.obs, "action": actions, "reward": transition.reward,
                             "next_value": next_value, "terminal": transition.terminal, "done": transition.done,
@@ -367,7 +364,8 @@ def make_train(config: TrainConfig) -> TrainFunctions:
                 learning = strikes >= config.learning_starts
 
                 def skip(learner, buffer, key):
-                    return learner, jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), learn_metrics_shape)
+                    shapes = jax.eval_shape(learn, learner, buffer, key)[1]
+                    return learner, jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), shapes)
 
                 learner, learn_metrics = jax.lax.cond(learning, learn, skip, state.learner, buffer, learn_key)
             else:
