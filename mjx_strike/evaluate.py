@@ -54,6 +54,9 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict]:
     parser = flags.Parser(prog="evaluate.py", description=__doc__.split("\n\n")[0])
     arguments.add_scene_source(parser, shipped=True)
     add = parser.add_argument
+    add("--shard", metavar="INDEX/COUNT",
+        help="evaluate only the scenes at positions INDEX, INDEX + COUNT, ... of the set (INDEX from 0), to split "
+        "it over COUNT machines; python -m mjx_strike.evaluation.merge joins their results files into one")
     add("--save-scenes", type=Path, metavar="F", help="also write the scenes evaluated to F")
     add("--frameworks", nargs="+", choices=registry.NAMES, default=list(registry.DEFAULT_NAMES),
         help=f"default: {' '.join(registry.DEFAULT_NAMES)}")
@@ -98,6 +101,7 @@ class EvaluationRun:
     identity: dict
     finished: list
     inputs: tuple
+    shard: object  # records.Shard, or None for the whole set
 
 
 def prepare(args, video_backend, tried) -> EvaluationRun:
@@ -115,6 +119,13 @@ def prepare(args, video_backend, tried) -> EvaluationRun:
     # Validated as read or drawn.
     scenes = scene_set(args.scene_file, args.random, args.seed, args.scenes, args.validation)
     scenes = with_physics(scenes, args.friction, args.target_mass, args.obstacle_mass)
+    shard = None
+    if args.shard is not None:
+        index, count = arguments.parse_shard(args.shard)
+        shard = records.Shard(index=index, count=count, set_size=len(scenes))
+        scenes = [scenes[position] for position in shard.positions()]
+        if not scenes:
+            raise ValueError(f"--shard {args.shard}: the set has {shard.set_size} scenes, none at position {index}")
     check_model_fits(scenes)
     runner.check_memory(len(scenes), args.replicas, args.workers, args.frameworks, config)
     checkpoints = {agent: getattr(args, f"{agent}_checkpoint") for agent in TASKS}
@@ -156,7 +167,8 @@ def prepare(args, video_backend, tried) -> EvaluationRun:
     generated = args.random or args.validation
     scene_file = args.scene_file if args.scene_file else (None if generated else Path(SCENES_PATH))
     inputs = prepared.inputs + ((provenance.input_file("scenes", scene_file),) if scene_file else ())
-    return EvaluationRun(config, scenes, prepared, notes, recorders, files, log_path, identity, finished, inputs)
+    return EvaluationRun(config, scenes, prepared, notes, recorders, files, log_path, identity, finished, inputs,
+                         shard)
 
 
 def run(args) -> int:
@@ -196,7 +208,7 @@ def run(args) -> int:
         replays = {(args.viewer, framework): ReplayRecorder() for framework in job.prepared.deciders}
 
     def finish(results, partial: bool):
-        results = dataclasses.replace(results, notes=tuple(job.notes),
+        results = dataclasses.replace(results, notes=tuple(job.notes), shard=job.shard,
                                       provenance=provenance.stamp(command, job.inputs, source))
         print("\n" + report.format_table(results))
         return results, write_results(job.files, results, None if partial else job.recorders)

@@ -27,10 +27,14 @@ of memory before its first checkpoint, and one whose loss or network goes non-fi
 exit code 2, keeping the last finite checkpoint. One run at a time holds --out (a lock file there,
 released when the run ends or dies).
 
---devices N (default: all local devices) splits the environments, the replay buffer and every
-batch over N devices and averages the gradients over them; --num-envs, --eval-episodes,
---buffer-size and --batch-size must be divisible by N. A run resumes on as many devices as it was
-started on.
+--devices N (default: all devices) splits the environments, the replay buffer and every batch
+over N devices and averages the gradients over them; --num-envs, --eval-episodes, --buffer-size
+and --batch-size must be divisible by N. A run resumes on as many devices as it was started on.
+
+Several hosts: the same command on each, with --coordinator HOST:PORT --num-processes P
+--process-id I (or the variables of JAX or SLURM), and an --out on a filesystem they share; the
+run trains on the devices of all, process 0 writes its files and every process its shards of the
+checkpoint (docs/distributed.md).
 """
 
 from __future__ import annotations
@@ -47,7 +51,7 @@ from pathlib import Path
 import jax
 
 from mjx_strike import flags, xla_setup
-from mjx_strike.agent import driver
+from mjx_strike.agent import driver, processes
 from mjx_strike.agent.config import TrainConfig, default_config
 from mjx_strike.agent.networks import AGENTS
 from mjx_strike.files import check_writable
@@ -80,8 +84,24 @@ class RunOptions:
         metavar="DIR",
     )
     devices: int | None = flags.option(
-        None, "devices to split environments, replay buffer and batches over (default: all local devices; on "
-        "--resume, the checkpoint's)", check=flags.optional(flags.positive_integer),
+        None, "devices to split environments, replay buffer and batches over (default: all devices, those of every "
+        "process; on --resume, the checkpoint's)", check=flags.optional(flags.positive_integer),
+    )
+    coordinator: str | None = flags.option(
+        None, "with several processes: the HOST:PORT where process 0 serves the others (default: "
+        "JAX_COORDINATOR_ADDRESS, or inside a SLURM job step its first node)", metavar="HOST:PORT",
+    )
+    num_processes: int | None = flags.option(
+        None, "processes (one per host) that train this run together (default: JAX_NUM_PROCESSES or "
+        "SLURM_NTASKS, else 1)",
+    )
+    process_id: int | None = flags.option(
+        None, "this process's index among --num-processes, 0 being the one that writes the run's files "
+        "(default: JAX_PROCESS_ID or SLURM_PROCID)",
+    )
+    process_timeout: int | None = flags.option(
+        None, "with several processes: seconds to wait for all to join, and after which one that stops answering "
+        "ends the others (default: JAX's)", check=flags.optional(flags.positive_integer), metavar="SECONDS",
     )
 
 
@@ -191,6 +211,18 @@ def main(argv=None) -> int:
     out = Path(options.out) if options.out else Path("runs") / (options.agent or "lowlevel")
     if steps_warp(settings.get("env.impl"), out, options.resume):
         xla_setup.allocate_gpu_memory_on_demand()
+    try:
+        group = processes.resolve_group(options.coordinator, options.num_processes, options.process_id)
+    except processes.GroupError as error:
+        print(f"train.py: error: {error}", file=sys.stderr)
+        return EXIT_USAGE
+    if group is None and options.process_timeout is not None:
+        print("train.py: error: --process-timeout applies to a run of several processes (--num-processes)",
+              file=sys.stderr)
+        return EXIT_USAGE
+    if group is not None:
+        processes.initialize(group, options.process_timeout)
+    main_process = processes.is_main_process()
     with contextlib.ExitStack() as run_scope:
         run_scope.enter_context(sigterm_as_interrupt())
         try:
@@ -203,9 +235,12 @@ def main(argv=None) -> int:
                 devices=options.devices,
                 settings=settings,
             )
-            tensorboard = tensorboard_writer(options.tensorboard) if options.tensorboard else None
-            report, close = progress_reporter(run, options.no_progress, tensorboard)
-            run_scope.callback(close)
+            # The other processes of a run of several stay quiet: process 0 reports for all.
+            tensorboard = tensorboard_writer(options.tensorboard) if options.tensorboard and main_process else None
+            report = None
+            if main_process:
+                report, close = progress_reporter(run, options.no_progress, tensorboard)
+                run_scope.callback(close)
             command = " ".join(["python train.py", *map(shlex.quote, sys.argv[1:] if argv is None else argv)])
             result = driver.run_training(run, report, options.measure_rollout, started_at, options.keep_snapshots,
                                          command)
@@ -217,7 +252,8 @@ def main(argv=None) -> int:
             return EXIT_INTERRUPTED
     if result.interrupted:
         return EXIT_INTERRUPTED
-    print(json.dumps(result.summary), file=sys.stderr)
+    if main_process:
+        print(json.dumps(result.summary), file=sys.stderr)
     return 0
 
 

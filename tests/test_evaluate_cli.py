@@ -130,6 +130,61 @@ def test_worker_processes_give_the_results_of_one(two_scene_runs):
     assert without_timings(one) == without_timings(two)
 
 
+def test_shards_on_several_machines_merge_into_the_results_of_one_run(two_scene_runs, policy_files, tmp_path,
+                                                                    capsys):
+    from mjx_strike.evaluation import merge
+
+    one, _, whole_path = two_scene_runs[1]
+    arguments = ["--scenes", "2", "--replicas", "2", "--workers", "1", "--no-progress",
+                 "--lowlevel-checkpoint", str(policy_files["lowlevel"]),
+                 "--global-checkpoint", str(policy_files["global"])]
+    parts = []
+    for index in (1, 0):
+        path = tmp_path / f"machine{index}" / "results.json"
+        assert evaluate_cli.main([*arguments, "--shard", f"{index}/2", "--json", str(path)]) == 0
+        part = records.load_results(path)
+        assert part.shard == records.Shard(index=index, count=2, set_size=2)
+        assert [scene.name for scene in part.scenes] == [f"s0{index + 1}"]
+        parts.append(path)
+    merged_path = tmp_path / "merged" / "results.json"
+    assert merge.main([*map(str, parts), "--json", str(merged_path)]) == 0
+    merged = records.load_results(merged_path)
+    assert merged.shard is None and merged.processes == 2
+    assert without_timings(merged) == without_timings(one)
+    roles = [item.role for item in merged.provenance.inputs]
+    assert roles[-2:] == ["shard 0/2", "shard 1/2"] and set(roles[:-2]) == {"lowlevel policy", "global policy", "scenes"}
+    assert sum(note.startswith("shard ") for note in merged.notes) == 2
+    assert merged_path.with_suffix(".png").is_file()
+    capsys.readouterr()
+    # What is not the shards of one evaluation is refused by name, and nothing is written.
+    refused = tmp_path / "refused.json"
+    for given, message in [
+        ([parts[0], parts[0]], "are both shard 1/2"),
+        ([parts[0]], "shard(s) 0/2 missing"),
+        ([parts[0], whole_path], "holds a whole scene set, not a shard"),
+    ]:
+        assert merge.main([*map(str, given), "--json", str(refused)]) == 2
+        assert message in capsys.readouterr().err
+    other = tmp_path / "other" / "results.json"
+    assert evaluate_cli.main([*arguments, "--shard", "0/2", "--replicas", "1", "--frameworks", "astar_lowlevel",
+                              "--json", str(other)]) == 0
+    capsys.readouterr()
+    assert merge.main([str(parts[0]), str(other), "--json", str(refused)]) == 2
+    assert "differ in replicas" in capsys.readouterr().err
+    assert not refused.exists()
+
+
+@pytest.mark.parametrize("shard, message", [
+    ("2/2", "--shard 2/2: INDEX must be below COUNT (0 to 1)"),
+    ("1-2", "--shard must be INDEX/COUNT with 0 <= INDEX < COUNT (for example 0/4), got '1-2'"),
+    ("2/3", "--shard 2/3: the set has 2 scenes, none at position 2"),
+])
+def test_an_impossible_shard_is_refused(shard, message, tmp_path, capsys):
+    path = tmp_path / "results.json"
+    code = evaluate_cli.main(["--scenes", "2", "--policy", "scripted", "--shard", shard, "--json", str(path)])
+    assert code == 2 and message in capsys.readouterr().err and not path.exists()
+
+
 def test_worker_processes_do_not_take_a_gpus_memory_up_front(monkeypatch):
     # XLA's default on a GPU: every process takes most of the card at its first JAX call.
     monkeypatch.delenv("XLA_PYTHON_CLIENT_PREALLOCATE", raising=False)

@@ -128,7 +128,7 @@ def test_cli_refuses_impossible_device_counts_and_writes_nothing(tmp_path, capsy
     assert cli.main(["--devices", "0", "--out", str(out)]) == 2
     assert "devices must be a positive integer, got 0" in capsys.readouterr().err
     assert cli.main(["--devices", "2", "--out", str(out)]) == 2
-    assert "--devices 2: only 1 local devices are available" in capsys.readouterr().err
+    assert "--devices 2: only 1 device is available" in capsys.readouterr().err
     assert cli.main(["--devices", "2", "--num-envs", "3", "--out", str(out)]) == 2
     assert "num_envs 3 is not divisible by devices 2" in capsys.readouterr().err
     assert not out.exists()

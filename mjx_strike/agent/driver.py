@@ -36,7 +36,7 @@ import jax
 
 from mjx_strike import files, flags, serialization
 from mjx_strike.agent import checkpoint as checkpoint_lib
-from mjx_strike.agent import training_log
+from mjx_strike.agent import processes, training_log
 from mjx_strike.agent.config import DQN, PAPER_BUDGET_STRIKES, TrainConfig, default_config
 from mjx_strike.agent.train import TrainerState, TrainFunctions, checkpoint_tree, make_train, policy_variables
 from mjx_strike.resources import gigabytes, host_available_bytes
@@ -130,8 +130,10 @@ def prepare_run(
         raise UsageError(f"--seed must be in [0, {SEED_LIMIT - 1}], got {seed}")
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out} exists and is not a directory")
-    # Locked before the checkpoint is read: another run may be writing it.
-    claim_output(out, run_scope)
+    # Locked before the checkpoint is read: another run may be writing it. The other processes of
+    # a run of several write only their shards of the checkpoint, into the directory process 0 holds.
+    if processes.is_main_process():
+        claim_output(out, run_scope)
     resumed = None
     if resume:
         try:
@@ -166,7 +168,7 @@ def prepare_run(
                 "it, or choose another --out"
             )
         algorithm = (settings or {}).get("algorithm", DQN)
-        base = dataclasses.replace(default_config(agent or "lowlevel", algorithm), devices=jax.local_device_count())
+        base = dataclasses.replace(default_config(agent or "lowlevel", algorithm), devices=jax.device_count())
         seed = 0 if seed is None else seed
     values = dict(settings or {})
     if devices is not None:
@@ -187,9 +189,16 @@ def prepare_run(
                 f"(--total-strikes {config.total_strikes}), so {', '.join(changed)} would change nothing: pass a "
                 "larger --total-strikes to train on"
             )
-    available = jax.local_device_count()
+    available = jax.device_count()
     if config.devices > available:
-        raise UsageError(f"--devices {config.devices}: only {available} local devices are available")
+        raise UsageError(
+            f"--devices {config.devices}: only {available} {'device is' if available == 1 else 'devices are'} available"
+        )
+    if jax.process_count() > 1 and config.devices != available:
+        raise UsageError(
+            f"--devices {config.devices}: a run of {jax.process_count()} processes trains on all their {available} "
+            "devices"
+        )
     fns = make_train(config)
     if resumed is not None:
         differences = checkpoint_lib.shape_differences(resumed.shapes, checkpoint_tree(fns.state_shapes))
@@ -224,14 +233,22 @@ def available_memory(devices) -> tuple[int, str] | None:
     return free, f"{len(devices)} x {devices[0].device_kind}"
 
 
+def local_training_devices(config: TrainConfig) -> list:
+    """The devices of this process among the ``config.devices`` the run trains on."""
+    return [device for device in jax.devices()[: config.devices] if device.process_index == jax.process_index()]
+
+
 def check_state_fits_memory(config: TrainConfig, shapes) -> None:
     """Refuse a training state that cannot fit: a chunk holds its input and its output state at
     once (nothing is donated), so twice the state is a lower bound of what training needs."""
-    available = available_memory(jax.devices()[: config.devices])
+    local = local_training_devices(config)
+    available = available_memory(local)
     if available is None:
         return
     free, where = available
-    state_bytes = sum(leaf.size * leaf.dtype.itemsize for leaf in jax.tree.leaves(shapes))
+    # This process holds its devices' share (the environments and replay shards are split evenly).
+    whole_state = sum(leaf.size * leaf.dtype.itemsize for leaf in jax.tree.leaves(shapes))
+    state_bytes = whole_state * len(local) // config.devices
     if 2 * state_bytes > free:
         raise UsageError(
             f"--num-envs {config.num_envs} with --buffer-size {config.buffer_size} needs at least "
@@ -243,13 +260,14 @@ def check_state_fits_memory(config: TrainConfig, shapes) -> None:
 def check_chunk_fits_memory(config: TrainConfig, compiled_chunk) -> None:
     """Refuse, before it runs, a compiled chunk whose working memory (its output state and XLA's
     temporary buffers, on each device) cannot fit beside the state already allocated."""
-    available = available_memory(jax.devices()[: config.devices])
+    local = local_training_devices(config)
+    available = available_memory(local)
     if available is None:
         return
     free, where = available
     analysis = compiled_chunk.memory_analysis()
     per_device = analysis.output_size_in_bytes + analysis.temp_size_in_bytes - analysis.alias_size_in_bytes
-    needed = per_device * config.devices
+    needed = per_device * len(local)
     if needed > free:
         raise UsageError(
             f"a training chunk of --num-envs {config.num_envs} needs {gigabytes(needed)} beyond its input state "
@@ -359,33 +377,40 @@ def measure_rollout(fns: TrainFunctions, state: TrainerState, training_rates, pa
         "ratio": training_rate / rollout_rate,
         "provenance": provenance,
     }
-    files.write_json(path, result)
+    if processes.is_main_process():
+        files.write_json(path, result)
     return result
 
 
 def log(message: str) -> None:
-    print(message, file=sys.stderr)
+    """A line on standard error, from process 0 alone where several train together."""
+    if processes.is_main_process():
+        print(message, file=sys.stderr)
 
 
 class RunOutputs:
     """The files of a training run (module docstring), written as its chunks finish. ``config.json``
     and a fresh run's metrics file wait for the first chunk or checkpoint, so that a run failing at
-    its start leaves nothing behind. Every policy file's metadata holds the run's provenance."""
+    its start leaves nothing behind. Every policy file's metadata holds the run's provenance. Where
+    several processes train together, process 0 writes every file and the others only their shards
+    of the checkpoint."""
 
     def __init__(self, run: TrainingRun, metadata: dict, provenance: dict, keep_snapshots: bool, wall):
         self.run, self.metadata, self.provenance, self.keep_snapshots, self.wall = (
             run, metadata, provenance, keep_snapshots, wall)
         self.paths = run.paths
+        self.writes_files = processes.is_main_process()
         self.begun = False
         # Checkpoints from before select_metric kept only the best success.
         self.best = tuple(metadata.get("best_score", (metadata.get("best_eval_success", -1.0),) * 2))
 
     def begin(self) -> None:
-        if self.begun:
+        if self.begun or not self.writes_files:
             return
         run = self.run
         files.write_json(self.paths["config"], {"agent": run.config.agent, "seed": self.metadata["seed"],
-                                                "config": run.config.to_dict(), "provenance": self.provenance})
+                                                "config": run.config.to_dict(), "processes": jax.process_count(),
+                                                "provenance": self.provenance})
         if run.resumed is None:
             with files.atomic_path(self.paths["metrics"]) as temporary:
                 temporary.write_text("")
@@ -401,10 +426,19 @@ class RunOutputs:
     def chunk(self, record: dict, evaluated: TrainerState, records: list) -> None:
         """A chunk's record (``records`` holds every one so far) and the network it evaluated
         (``evaluated``'s, the state the chunk started from): the snapshot where kept, the policy
-        file where it is the best so far, the metrics file and the curve."""
-        self.begin()
+        file where it is the best so far, the metrics file and the curve. Every process keeps the
+        best score, which the checkpoint's metadata holds."""
         config = self.run.config
         metric = config.select_metric
+        score = (record[metric], record["eval_success"])
+        best_so_far = score > self.best
+        if best_so_far:
+            self.best = score
+            self.metadata["best_score"] = list(score)
+            self.metadata["best_eval_success"] = record["eval_success"]
+        if not self.writes_files:
+            return
+        self.begin()
         metadata = {metric: record[metric], "select_metric": metric, "eval_success": record["eval_success"],
                     "strikes": record["eval_policy_strikes"], "seed": self.metadata["seed"],
                     "provenance": self.provenance}
@@ -412,11 +446,7 @@ class RunOutputs:
         if self.keep_snapshots:
             path = snapshot_path(self.paths["snapshots"], record["eval_policy_strikes"])
             checkpoint_lib.save_policy(path, config.agent, variables, config.to_dict(), metadata)
-        score = (record[metric], record["eval_success"])
-        if score > self.best:
-            self.best = score
-            self.metadata["best_score"] = list(score)
-            self.metadata["best_eval_success"] = record["eval_success"]
+        if best_so_far:
             checkpoint_lib.save_policy(self.paths["policy"], config.agent, variables, config.to_dict(), metadata)
         training_log.write_records(self.paths["metrics"], records)
         training_log.plot_learning_curve(records, self.paths["curve"], config.agent, PAPER_BUDGET_STRIKES[config.agent])

@@ -50,6 +50,16 @@ def add_scene_source(parser: argparse.ArgumentParser, shipped: bool, random_defa
                         help=f"seed of --random (default {seed_default}{seed_help})")
 
 
+def parse_shard(text: str) -> tuple[int, int]:
+    """``--shard INDEX/COUNT`` as (index, count); ValueError naming what is wrong."""
+    index, slash, count = text.partition("/")
+    if not slash or not index.isdigit() or not count.isdigit() or int(count) < 1:
+        raise ValueError(f"--shard must be INDEX/COUNT with 0 <= INDEX < COUNT (for example 0/4), got {text!r}")
+    if int(index) >= int(count):
+        raise ValueError(f"--shard {text}: INDEX must be below COUNT (0 to {int(count) - 1})")
+    return int(index), int(count)
+
+
 def add_config_flags(parser: argparse.ArgumentParser, only=PLANNER_FIELDS + PHYSICS_FIELDS) -> list[flags.FlagField]:
     """The flags of ``EvaluationConfig``'s fields whose paths ``only`` holds."""
     return flags.add_flags(parser, EvaluationConfig, only=only)

@@ -232,10 +232,25 @@ class FrameworkSummary:
 
 
 @dataclasses.dataclass(frozen=True)
+class Shard:
+    """Which part of a scene set a run evaluated (``evaluate.py --shard INDEX/COUNT``): the scenes
+    at positions INDEX, INDEX + COUNT, ... of the ``set_size`` scenes, so that COUNT runs on as
+    many machines cover the set and ``mjx_strike.evaluation.merge`` joins them."""
+
+    index: int
+    count: int
+    set_size: int
+
+    def positions(self) -> range:
+        return range(self.index, self.set_size, self.count)
+
+
+@dataclasses.dataclass(frozen=True)
 class EvaluationResults:
     """A results file of ``evaluate.py``: every framework's summary (in the registry's order),
     the scenes, the settings, and where it came from. ``partial``: interrupted, summarising the
-    scenes whose every replica finished."""
+    scenes whose every replica finished; ``shard``: the part of a scene set it holds (None: the
+    whole set)."""
 
     frameworks: tuple[FrameworkSummary, ...]
     partial: bool
@@ -246,6 +261,7 @@ class EvaluationResults:
     wall_clock_s: float
     notes: tuple[str, ...] = ()
     provenance: Provenance | None = None
+    shard: Shard | None = None
     kind: str = RESULTS_KIND
     schema_version: int = SCHEMA_VERSION
 

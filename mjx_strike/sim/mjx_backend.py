@@ -58,14 +58,18 @@ def check_warp_graph_mode(mode: str) -> None:
 
 def put_model(mj_model, impl: str, warp_graph_mode: str = DEFAULT_WARP_GRAPH_MODE):
     """``mjx.put_model`` for ``impl``; under Warp, captured as ``warp_graph_mode`` says on a GPU
-    and without line-search warnings (:func:`quiet_line_search`)."""
+    and without line-search warnings (:func:`quiet_line_search`). The model goes onto this
+    process's first device: MJX's default, the first device of all, belongs to process 0 where
+    several processes train together, and the others could not use it."""
     check_impl(impl)
+    device = jax.local_devices()[0]
     if impl != "warp":
-        return mjx.put_model(mj_model, impl=impl)
+        return mjx.put_model(mj_model, impl=impl, device=device)
     check_warp_graph_mode(warp_graph_mode)
-    on_cpu = jax.devices()[0].platform == "cpu"
-    graph_mode = None if on_cpu else getattr(_mjx_warp.types.GraphMode, _GRAPH_MODE_NAMES[warp_graph_mode])
-    return quiet_line_search(mjx.put_model(mj_model, impl="warp", graph_mode=graph_mode))
+    graph_mode = None
+    if device.platform != "cpu":
+        graph_mode = getattr(_mjx_warp.types.GraphMode, _GRAPH_MODE_NAMES[warp_graph_mode])
+    return quiet_line_search(mjx.put_model(mj_model, impl="warp", device=device, graph_mode=graph_mode))
 
 
 def data_batch_axes(data):

@@ -1,0 +1,217 @@
+"""Training over several processes: the group a process joins, and real runs of ``train.py`` as
+two local processes of two CPU devices each, JAX's distributed runtime between them (its gloo
+collectives standing in for the network between hosts), against one process of four devices.
+
+The runs are few and share their compiled programs through the session's compilation cache: the
+two-process runs are one program (the start, its resume, and the run one process of
+which is killed), compiled once.
+"""
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mjx_strike.agent import checkpoint, processes
+
+TRAIN = str(Path(__file__).resolve().parents[1] / "train.py")
+# The sharded test's tiny low-level run: 4 environments, 12 strikes a chunk.
+TINY_FLAGS = [
+    "--agent", "lowlevel", "--num-envs", "4", "--gradient-steps", "2", "--strikes-per-iteration", "1",
+    "--chunk-iterations", "3", "--buffer-size", "64", "--learning-starts", "8", "--eval-episodes", "4",
+    "--max-strikes", "3", "--batch-size", "8", "--epsilon-decay-strikes", "16", "--no-progress", "--keep-snapshots",
+]
+STRIKES_PER_CHUNK = 12
+# Seconds a process may stop answering before the others end (and the wait for all to join).
+PROCESS_TIMEOUT_S = 10
+RUN_TIMEOUT_S = 600
+
+
+# ------------------------------------------------------------------------------- the group
+def test_a_group_comes_from_the_flags_or_the_schedulers_variables():
+    assert processes.resolve_group(environ={}) is None
+    assert processes.resolve_group(num_processes=1, environ={}) is None
+    group = processes.resolve_group("node0:1234", 2, 1, environ={"SLURM_NTASKS": "8", "SLURM_PROCID": "5"})
+    assert group == processes.ProcessGroup(num_processes=2, process_id=1, coordinator="node0:1234")
+    slurm = {"SLURM_NTASKS": "4", "SLURM_PROCID": "3", "SLURM_STEP_NODELIST": "node[0-3]"}
+    assert processes.resolve_group(environ=slurm) == processes.ProcessGroup(4, 3, None)
+    jax_variables = {"JAX_NUM_PROCESSES": "2", "JAX_PROCESS_ID": "0", "JAX_COORDINATOR_ADDRESS": "10.0.0.1:9000",
+                     "SLURM_NTASKS": "16"}
+    assert processes.resolve_group(environ=jax_variables) == processes.ProcessGroup(2, 0, "10.0.0.1:9000")
+    # A single SLURM task is a run of one process.
+    assert processes.resolve_group(environ={"SLURM_NTASKS": "1", "SLURM_PROCID": "0"}) is None
+
+
+@pytest.mark.parametrize(
+    "arguments, environ, message",
+    [
+        ((None, 2, None), {}, "--num-processes 2 needs --process-id (or JAX_PROCESS_ID or SLURM_PROCID)"),
+        ((None, 2, 0), {}, "2 processes need --coordinator HOST:PORT (or JAX_COORDINATOR_ADDRESS)"),
+        (("h:1", 2, 2), {}, "--process-id 2 must be below the 2 processes (--num-processes)"),
+        (("h:1", 0, 0), {}, "--num-processes must be at least 1, got 0"),
+        (("h:1", 2, -1), {}, "--process-id must be at least 0, got -1"),
+        (("h", 2, 0), {}, "--coordinator must be HOST:PORT (a port in 1-65535), got 'h'"),
+        (("h:0", 2, 0), {}, "--coordinator must be HOST:PORT (a port in 1-65535), got 'h:0'"),
+        ((None, None, 1), {}, "--process-id needs --num-processes (or JAX_NUM_PROCESSES or SLURM_NTASKS)"),
+        ((None, None, None), {"SLURM_NTASKS": "two"}, "SLURM_NTASKS must be an integer, got 'two'"),
+        ((None, None, None), {"SLURM_NTASKS": "2", "SLURM_PROCID": "2", "SLURM_STEP_NODELIST": "n[0-1]"},
+         "SLURM_PROCID 2 must be below the 2 processes (SLURM_NTASKS)"),
+    ],
+)
+def test_an_impossible_group_is_named(arguments, environ, message):
+    with pytest.raises(processes.GroupError) as error:
+        processes.resolve_group(*arguments, environ=environ)
+    assert str(error.value).startswith(message), str(error.value)
+
+
+def test_cli_refuses_an_impossible_group_before_anything_is_written(tmp_path, capsys):
+    from mjx_strike import train as cli
+
+    out = tmp_path / "run"
+    assert cli.main([*TINY_FLAGS, "--num-processes", "2", "--process-id", "0", "--out", str(out)]) == 2
+    assert "2 processes need --coordinator HOST:PORT" in capsys.readouterr().err
+    assert cli.main([*TINY_FLAGS, "--process-timeout", "5", "--out", str(out)]) == 2
+    assert "--process-timeout applies to a run of several processes" in capsys.readouterr().err
+    assert not out.exists()
+
+
+# --------------------------------------------------------------------------------- the runs
+def free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def cpu_environment(devices: int) -> dict:
+    return {**os.environ, "JAX_PLATFORMS": "cpu", "XLA_FLAGS": f"--xla_force_host_platform_device_count={devices}"}
+
+
+def start_group(out: Path, strikes: int, *extra: str, logs: Path) -> list[subprocess.Popen]:
+    """Two processes of two CPU devices each training into ``out``; their stderr into ``logs``."""
+    address = f"127.0.0.1:{free_port()}"
+    started = []
+    for process_id in range(2):
+        log = open(logs / f"process{process_id}.log", "w")
+        command = [sys.executable, TRAIN, *TINY_FLAGS, "--total-strikes", str(strikes), "--out", str(out),
+                   "--coordinator", address, "--num-processes", "2", "--process-id", str(process_id),
+                   "--process-timeout", str(PROCESS_TIMEOUT_S), *extra]
+        started.append(subprocess.Popen(command, env=cpu_environment(2), stdout=log, stderr=subprocess.STDOUT))
+    return started
+
+
+def finish(started: list[subprocess.Popen], logs: Path) -> None:
+    for process in started:
+        process.wait(timeout=RUN_TIMEOUT_S)
+    text = "\n".join((logs / f"process{i}.log").read_text() for i in range(len(started)))
+    assert [process.returncode for process in started] == [0, 0], text[-4000:]
+
+
+def snapshots(out: Path) -> dict[str, dict]:
+    return {path.name: checkpoint.read_policy(path)["variables"] for path in sorted((out / "snapshots").iterdir())}
+
+
+def leaves(variables: dict) -> list[np.ndarray]:
+    import jax
+
+    return [np.asarray(leaf) for leaf in jax.tree.leaves(variables)]
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """One process of four devices trained 3 chunks uninterrupted; beside it (both compile at
+    once), two processes of two trained 2 chunks, then resumed for the third."""
+    root = tmp_path_factory.mktemp("processes")
+    one, two, logs = root / "one_process", root / "two_processes", root / "logs"
+    logs.mkdir()
+    reference = subprocess.Popen(
+        [sys.executable, TRAIN, *TINY_FLAGS, "--total-strikes", str(3 * STRIKES_PER_CHUNK), "--out", str(one)],
+        env=cpu_environment(4), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+    )
+    try:
+        finish(start_group(two, 2 * STRIKES_PER_CHUNK, logs=logs), logs)
+        first_part = snapshots(two)
+        finish(start_group(two, 3 * STRIKES_PER_CHUNK, "--resume", logs=logs), logs)
+        _, errors = reference.communicate(timeout=RUN_TIMEOUT_S)
+    finally:
+        if reference.poll() is None:
+            reference.kill()
+    assert reference.returncode == 0, errors[-4000:]
+    return {"one": one, "two": two, "first_part": first_part, "root": root}
+
+
+def test_two_processes_train_what_one_process_of_as_many_devices_trains(runs):
+    one, two = snapshots(runs["one"]), snapshots(runs["two"])
+    # The networks evaluated at each chunk's start: the fresh one, after 1 chunk and after 2.
+    assert list(one) == list(two) and len(one) == 3
+    for name in one:
+        for a, b in zip(leaves(one[name]), leaves(two[name]), strict=True):
+            np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6, err_msg=name)
+    # Learning moved the parameters: equal networks are not equal only for never having trained.
+    first, last = leaves(one[sorted(one)[0]]), leaves(one[sorted(one)[-1]])
+    assert max(np.abs(a - b).max() for a, b in zip(first, last)) > 1e-4
+    records = {name: [json.loads(line) for line in (runs[name] / "metrics.jsonl").read_text().splitlines()]
+               for name in ("one", "two")}
+    assert [r["strikes"] for r in records["two"]] == [12, 24, 36]
+    for a, b in zip(records["one"], records["two"], strict=True):
+        for key in ("episodes", "eval_success", "eval_strikes", "learning_iterations", "gradient_steps"):
+            assert a[key] == b[key], key
+        assert a["loss"] == pytest.approx(b["loss"], rel=1e-4)
+
+
+def test_the_resumed_run_continues_from_the_shards_both_processes_wrote(runs):
+    two = runs["two"]
+    state = two / "checkpoint" / "3" / "state"
+    assert sorted(path.name for path in state.glob("ocdbt.process_*")) == ["ocdbt.process_0", "ocdbt.process_1"]
+    # What the first part kept is what the resumed run found (the snapshots it wrote before).
+    resumed = snapshots(two)
+    for name, variables in runs["first_part"].items():
+        for a, b in zip(leaves(variables), leaves(resumed[name]), strict=True):
+            np.testing.assert_array_equal(a, b)
+    config = json.loads((two / "config.json").read_text())
+    assert config["processes"] == 2 and config["config"]["devices"] == 4
+
+
+def test_only_process_zero_reports(runs):
+    logs = runs["root"] / "logs"
+    first, other = (logs / "process0.log").read_text(), (logs / "process1.log").read_text()
+    assert '"chunk": 3' in first and "lowlevel agent on 4 x cpu" in first
+    assert '"chunk"' not in other and "lowlevel agent on" not in other
+
+
+def checkpointed(directory: Path) -> bool:
+    try:
+        return checkpoint.read_checkpoint(directory).step >= 1
+    except checkpoint.CheckpointError:
+        return False
+
+
+def test_a_killed_process_ends_the_other_instead_of_a_hang(runs, tmp_path):
+    out = tmp_path / "run"
+    started = start_group(out, 10_000 * STRIKES_PER_CHUNK, logs=tmp_path)
+    try:
+        deadline = time.monotonic() + RUN_TIMEOUT_S
+        while not checkpointed(out / "checkpoint"):
+            assert time.monotonic() < deadline, "no chunk was checkpointed"
+            assert all(process.poll() is None for process in started), (tmp_path / "process0.log").read_text()[-3000:]
+            time.sleep(0.5)
+        started[1].send_signal(signal.SIGKILL)
+        killed_at = time.monotonic()
+        started[0].wait(timeout=PROCESS_TIMEOUT_S * 6)
+        ended_after = time.monotonic() - killed_at
+    finally:
+        for process in started:
+            if process.poll() is None:
+                process.kill()
+    assert started[0].returncode != 0
+    assert ended_after < PROCESS_TIMEOUT_S * 6
+    text = (tmp_path / "process0.log").read_text()
+    assert "another task died" in text, text[-3000:]
+    # Work finished before the fault is kept: the chunks checkpointed so far resume.
+    assert checkpointed(out / "checkpoint")
