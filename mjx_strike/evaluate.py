@@ -117,7 +117,7 @@ def prepare(args, video_backend, tried) -> EvaluationRun:
 
     config = arguments.evaluation_config(args, args.fields["config"], args.fields["frameworks"], args.frameworks)
     # Validated as read or drawn.
-    scenes = scene_set(args.scene_file, args.random, args.seed, args.scenes, args.validation)
+    scenes = scene_set(args.scene_file, args.random, args.seed, args.scenes, args.validation, args.edge)
     scenes = with_physics(scenes, args.friction, args.target_mass, args.obstacle_mass)
     shard = None
     if args.shard is not None:
@@ -164,7 +164,7 @@ def prepare(args, video_backend, tried) -> EvaluationRun:
     if finished:
         notes.append(f"--resume: {len(finished)} finished episodes taken from {log_path}")
     check_outputs([*files.all(), log_path])
-    generated = args.random or args.validation
+    generated = args.random or args.validation or args.edge
     scene_file = args.scene_file if args.scene_file else (None if generated else Path(SCENES_PATH))
     inputs = prepared.inputs + ((provenance.input_file("scenes", scene_file),) if scene_file else ())
     return EvaluationRun(config, scenes, prepared, notes, recorders, files, log_path, identity, finished, inputs,

@@ -86,8 +86,8 @@ def prepare(args) -> SelectionRun:
     from mjx_strike.files import check_outputs
 
     config = arguments.evaluation_config(args, args.fields)
-    random = None if args.scene_file or args.validation else args.random
-    scenes = scene_set(args.scene_file, random, args.seed, validation=args.validation)
+    random = None if args.scene_file or args.validation or args.edge else args.random
+    scenes = scene_set(args.scene_file, random, args.seed, validation=args.validation, edge=args.edge)
     check_model_fits(scenes)
     snapshots = selection.run_snapshots(args.run)
     runner.check_memory(len(scenes), args.replicas, args.workers, [registry.of_agent(snapshots[0].agent).name], config)

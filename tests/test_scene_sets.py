@@ -9,10 +9,12 @@ from mjx_strike.decision.planner import collision_model, plan_path, straight_pat
 from mjx_strike.evaluation.scene_sets import (
     BESIDE_MARGIN,
     EDGE_GOAL_DISTANCE,
+    EDGE_KINDS,
     SCENES_PATH,
     TOUCHING_GAP,
     VALIDATION_KINDS,
     check_scenes,
+    make_edge_scenes,
     make_scenes,
     make_validation_scenes,
     scene_set,
@@ -79,3 +81,33 @@ def test_validation_scenes_are_the_layouts_training_never_draws():
     with pytest.raises(ValueError, match="--validation needs at least 1 scene"):
         scene_set(validation=0)
     assert scene_set(validation=3, seed=4) == scenes[:3]
+
+
+def _from_edges(xy) -> np.ndarray:
+    """How far a centre is from the table's two nearest edges, the nearest first."""
+    return np.sort(TABLE_HALF_EXTENT - np.abs(np.asarray(xy[:2])))
+
+
+def test_edge_scenes_bring_the_target_near_the_edge_past_an_obstacle():
+    """Each kind in turn: the target starting near a corner (5-12 cm from both edges), the goal
+    5-12 cm from an edge, the goal near a corner; an obstacle on the straight path between; valid,
+    with an A* path, the same for the same seed."""
+    low, high = EDGE_GOAL_DISTANCE[0] - 1e-9, EDGE_GOAL_DISTANCE[1] + 1e-9
+    scenes = make_edge_scenes(9, seed=3)
+    assert [s.name for s in scenes] == [f"e{i:02d}" for i in range(1, 10)]
+    assert make_edge_scenes(9, seed=3) == scenes and make_edge_scenes(9, seed=4) != scenes
+    check_scenes(scenes)
+    for index, scene in enumerate(scenes):
+        plan_path(scene)
+        kind = EDGE_KINDS[index % 3]
+        near = scene.target_pose if kind == "corner_start" else scene.goal
+        edges = _from_edges(near)
+        assert low <= edges[0] <= high, (kind, edges)
+        if kind != "edge_goal":
+            assert edges[1] <= high, (kind, edges)
+        first = scene.obstacles[0]
+        assert _segment_distance(scene.target_pose[:2], scene.goal[:2], first.pose[:2]) < 1e-9
+        assert straight_path_blocked(scene)
+    with pytest.raises(ValueError, match="--edge needs at least 1 scene"):
+        scene_set(edge=0)
+    assert scene_set(edge=2, seed=3) == scenes[:2]

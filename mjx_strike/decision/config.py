@@ -1,4 +1,5 @@
-"""The settings of the decision makers: the A* planner, the MJX lookahead and the shield.
+"""The settings of the decision makers: the A* planner, the MJX lookahead, the shield and the
+A* striker's edge guard.
 
 Each field with a flag carries its help text and rule (``mjx_strike.flags``), so that the command
 lines generate their flags from here. This module imports neither MuJoCo nor JAX.
@@ -12,6 +13,11 @@ from mjx_strike import flags
 from mjx_strike.core.rules import COLLISION_FREE_THRESHOLD
 from mjx_strike.core.shapes import TABLE_HALF_EXTENT
 from mjx_strike.core.strike import NUM_ACTIONS
+
+# How far inside the table's edge a strike must be predicted to leave the target's centre, for the
+# shield and the edge guard: the prediction errs by about a centimetre, and a target predicted to
+# stop at the rim falls off it often enough.
+EDGE_MARGIN = 0.03
 
 # Who picks the lookahead's first strikes when it simulates fewer than all: a rule on their push
 # direction, or the learned low-level striker.
@@ -116,8 +122,39 @@ class ShieldConfig:
         "stood at the episode's start is vetoed", metavar="METRES", check=flags.positive,
     )
     edge_margin: float = flags.option(
-        0.03, "a strike predicted to leave the target's centre closer than this to the table's edge is vetoed",
+        EDGE_MARGIN, "a strike predicted to leave the target's centre closer than this to the table's edge is vetoed",
         metavar="METRES", check=flags.below(TABLE_HALF_EXTENT),
+    )
+    seed: int = flags.option(0, "seed of the physics draws")
+
+    def validate(self) -> None:
+        flags.check(self)
+
+
+@dataclasses.dataclass(frozen=True)
+class EdgeGuardConfig:
+    """How the A* framework checks its striker near the table's edge (``decision.shield.EdgeGuard``),
+    when ``enabled``: while the target's centre is within ``distance`` of the edge, the striker's
+    ``candidates`` best strikes are simulated under ``physics_samples`` draws (``seed`` makes them
+    repeat), and its best one predicted under every draw to keep the target's centre
+    ``edge_margin`` inside the edge is played."""
+
+    enabled: bool = flags.option(False, "check the striker's strikes near the table's edge in MJX", flag="edge-guard",
+                                 switch=True)
+    distance: float = flags.option(
+        0.10, "the guard checks strikes while the target's centre is closer than this to the table's edge",
+        metavar="METRES", check=flags.below(TABLE_HALF_EXTENT),
+    )
+    candidates: int = flags.option(
+        4, "the striker's best strikes simulated before a strike near the edge", metavar="C",
+        check=lambda value: None if 1 <= value <= NUM_ACTIONS else f"must be in [1, {NUM_ACTIONS}]",
+    )
+    physics_samples: int = flags.option(1, "physics draws (friction, masses) each strike is simulated under; the "
+                                        "worst counts", flag="edge-guard-samples", metavar="K",
+                                        check=flags.positive_integer)
+    edge_margin: float = flags.option(
+        EDGE_MARGIN, "a strike predicted to leave the target's centre closer than this to the table's edge is "
+        "replaced by the striker's next best", metavar="METRES", check=flags.below(TABLE_HALF_EXTENT),
     )
     seed: int = flags.option(0, "seed of the physics draws")
 

@@ -35,7 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_strike.core.shapes import TABLE_HALF_EXTENT
-from mjx_strike.decision.config import ShieldConfig
+from mjx_strike.decision.config import EdgeGuardConfig, ShieldConfig
 from mjx_strike.decision.prediction import StrikePredictor, obstacle_slots
 from mjx_strike.envs.config import EnvConfig
 from mjx_strike.scene.schema import ObjectDefaults, Scene
@@ -151,3 +151,85 @@ def shield_note(config: ShieldConfig) -> str:
         f"leaves an obstacle more than {100 * config.threshold:g} cm from its start or the target's centre "
         f"within {100 * config.edge_margin:g} cm of the table's edge"
     )
+
+
+def distance_to_edge(xy) -> float:
+    """How far the point ``xy`` lies inside the table's nearest edge."""
+    return float(TABLE_HALF_EXTENT - np.max(np.abs(np.asarray(xy[:2], float))))
+
+
+class EdgeGuard:
+    """The A* framework's striker (a low-level policy that ranks its strikes) checked near the
+    table's edge by the shield's prediction (one compiled program for both, where their margins
+    agree): while the target is within ``config.distance`` of the edge, the striker's
+    ``config.candidates`` best strikes are simulated, and those predicted to be playable and to
+    keep the target's centre ``config.edge_margin`` inside the edge go first, in the striker's
+    order. Away from the edge the striker strikes alone. Obstacles do not count: the A* path keeps
+    the striker off them."""
+
+    def __init__(self, striker, config: EdgeGuardConfig = EdgeGuardConfig(),
+                 goal_threshold: float = EnvConfig.goal_threshold, defaults: ObjectDefaults = ObjectDefaults()):
+        config.validate()
+        if getattr(striker, "ranked_actions", None) is None:
+            raise ValueError("the edge guard needs a striker that ranks its strikes")
+        self.striker = striker
+        self.config = config
+        self.goal_threshold = goal_threshold
+        self.defaults = defaults
+        self.predictor, self._predict = _prediction(goal_threshold, config.edge_margin)
+
+    def __getstate__(self) -> dict:
+        return {"striker": self.striker, "config": self.config, "goal_threshold": self.goal_threshold,
+                "defaults": self.defaults}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__(**state)
+
+    def near_edge(self, target) -> bool:
+        return distance_to_edge(target) < self.config.distance
+
+    def decide(self, scene: Scene, obs, target, obstacles, goal, strike_number: int) -> ShieldDecision:
+        """The striker's strikes, best first, from its observation ``obs``, the current poses
+        (target [3], the scene's obstacles [K, 3]) and the goal it aims at [3]."""
+        began = time.perf_counter()
+        ranked = list(self.striker.ranked_actions(obs))
+        candidates = ranked[: self.config.candidates]
+        slots = jnp.asarray(obstacle_slots(obstacles))
+        playable, _, _, inside, xy = (
+            np.asarray(v)
+            for v in self._predict(
+                jnp.asarray(candidates, jnp.int32),
+                self.predictor.physics_draws(scene, self.defaults, self.config.physics_samples, self.config.seed,
+                                             strike_number),
+                jnp.asarray(target, jnp.float32), slots, slots, jnp.asarray(goal, jnp.float32),
+            )
+        )
+        kept = playable & inside
+        order = [i for i in range(len(candidates)) if kept[i]] + [i for i in range(len(candidates)) if not kept[i]]
+        played = [candidates[i] for i in order] + ranked[len(candidates):]
+        return ShieldDecision(ranked=played, vetoed=played[0] != ranked[0], clear=int(kept.sum()),
+                              predicted_xy=np.asarray(xy[order[0]], float), seconds=time.perf_counter() - began)
+
+
+class GuardedStriker:
+    """The striker of one episode behind its :class:`EdgeGuard`, as a policy: it ranks its
+    strikes from the episode's current poses and goal, and counts the guard's interventions."""
+
+    def __init__(self, guard: EdgeGuard, episode):
+        self.guard, self.episode = guard, episode
+        self.vetoes = 0
+        self.none_clear = 0
+
+    def ranked_actions(self, obs) -> list[int]:
+        env = self.episode.env
+        target, obstacles = env.object_poses()
+        if not self.guard.near_edge(target):
+            return list(self.guard.striker.ranked_actions(obs))
+        decision = self.guard.decide(self.episode.scene, obs, target, obstacles, env.goal,
+                                     len(self.episode.strikes) + 1)
+        self.vetoes += decision.vetoed
+        self.none_clear += decision.clear == 0
+        return decision.ranked
+
+    def __call__(self, obs) -> int:
+        return self.ranked_actions(obs)[0]

@@ -46,6 +46,9 @@ def add_scene_source(parser: argparse.ArgumentParser, shipped: bool, random_defa
                         help="N generated validation scenes, built unlike training's layouts (an obstacle just "
                         "beside the straight path, a goal near the edge, obstacles touching; see --seed): for "
                         "choosing among policies, never for reporting")
+    source.add_argument("--edge", type=int, metavar="N",
+                        help="N generated edge scenes (the target starting near a corner, the goal near an edge "
+                        "or a corner, an obstacle between; see --seed): where the target can be lost off the table")
     parser.add_argument("--seed", type=int, default=seed_default,
                         help=f"seed of --random (default {seed_default}{seed_help})")
 

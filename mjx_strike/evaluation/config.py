@@ -11,7 +11,7 @@ from typing import Any
 
 from mjx_strike import flags
 from mjx_strike.core.rules import COLLISION_FREE_THRESHOLD
-from mjx_strike.decision.config import LookaheadConfig, PlannerConfig, ShieldConfig
+from mjx_strike.decision.config import EdgeGuardConfig, LookaheadConfig, PlannerConfig, ShieldConfig
 from mjx_strike.envs.config import CYLINDER_GEOMS, EnvConfig
 from mjx_strike.scene.replicas import Perturbation
 from mjx_strike.scene.schema import ObjectDefaults
@@ -33,7 +33,8 @@ class EvaluationConfig:
     moved further than this is disturbed, and its success not collision-free. ``perturbation``:
     how far replicas of a scene depart from it (``mjx_strike.scene.replicas``). ``cylinders``: how
     the twin models cylindrical obstacles (``envs.mujoco_twin``). ``planner``,
-    ``lookahead`` and ``shield`` are the decision makers' settings (``decision.config``).
+    ``lookahead``, ``shield`` and ``edge_guard`` are the decision makers' settings
+    (``decision.config``).
     """
 
     goal_threshold: float = EnvConfig.goal_threshold
@@ -58,12 +59,14 @@ class EvaluationConfig:
     perturbation: Perturbation = Perturbation()
     lookahead: LookaheadConfig = flags.nested(LookaheadConfig(), prefix="lookahead-")
     shield: ShieldConfig = flags.nested(ShieldConfig(), prefix="shield-")
+    edge_guard: EdgeGuardConfig = flags.nested(EdgeGuardConfig(), prefix="edge-guard-")
 
     def validate(self) -> None:
         """ValueError naming the first impossible setting."""
         flags.check(self)
         self.lookahead.validate()
         self.shield.validate()
+        self.edge_guard.validate()
 
     def reach_threshold(self, final: bool) -> float:
         """How close to a waypoint (the goal where ``final``) the target must come."""

@@ -98,27 +98,55 @@ class AstarLowlevel(Framework):
 
 
     def build(self, config, policies, digests, scripted):
+        guard = config.edge_guard
         if scripted:
             from mjx_strike.decision.policies import scripted_lowlevel_policy
 
             note = f"{self.label} runs with the scripted striker (--policy scripted), not a trained one"
+            if guard.enabled:
+                raise ValueError("--edge-guard needs the striker's ranking of its strikes, which the scripted one "
+                                 "(--policy scripted) has not")
             return Built(scripted_lowlevel_policy, (note,), "scripted")
-        return Built(policies[LOWLEVEL], (), digests[LOWLEVEL])
+        if not guard.enabled:
+            return Built(policies[LOWLEVEL], (), digests[LOWLEVEL])
+        from mjx_strike.decision.shield import EdgeGuard
+
+        note = (f"{self.label}: within {100 * guard.distance:g} cm of the table's edge the striker's "
+                f"{guard.candidates} best strikes simulated under {guard.physics_samples} physics "
+                f"draw{'s' * (guard.physics_samples > 1)} each, those leaving the target's centre within "
+                f"{100 * guard.edge_margin:g} cm of the edge put last")
+        decider = EdgeGuard(policies[LOWLEVEL], guard, config.goal_threshold, config.defaults)
+        return Built(decider, (note,), f"{guard!r} {digests[LOWLEVEL]}")
 
     def run_episode(self, scene, decider, config, replica, frame_hook=None):
         from mjx_strike.decision import astar
         from mjx_strike.decision.planner import plan_path
+        from mjx_strike.decision.shield import EdgeGuard, GuardedStriker
         from mjx_strike.evaluation.episodes import Episode, strike_towards_waypoints
-        from mjx_strike.evaluation.records import Planning
+        from mjx_strike.evaluation.records import Planning, ShieldActivity
 
         episode = Episode(scene, LOWLEVEL, config, frame_hook)
         try:
             plan = plan_path(scene, config.planner)
         except astar.NoPathError as error:
             return episode.record(self.name, f"no path: {error}", replica, planning=Planning(0.0, None))
-        reason = strike_towards_waypoints(episode, decider, plan.waypoints)
+        striker = GuardedStriker(decider, episode) if isinstance(decider, EdgeGuard) else decider
+        reason = strike_towards_waypoints(episode, striker, plan.waypoints)
+        guarded = {}
+        if isinstance(striker, GuardedStriker):
+            guarded["shield"] = ShieldActivity(vetoes=striker.vetoes, none_clear=striker.none_clear)
         return episode.record(self.name, reason, replica, planned_path=plan.path,
-                              planning=Planning(plan.planning_time_s, float(plan.cost)))
+                              planning=Planning(plan.planning_time_s, float(plan.cost)), **guarded)
+
+    def report_lines(self, summary) -> list[str]:
+        if summary.shield_vetoes is None:
+            return []
+        return [f"{self.label}: the edge guard replaced {summary.shield_vetoes.value:.2f} of the striker's favourite "
+                "strikes per episode"]
+
+    def simulated_per_decision(self, config):
+        guard = config.edge_guard
+        return guard.candidates * guard.physics_samples if guard.enabled else 0
 
 
 class GlobalRL(Framework):
@@ -257,7 +285,8 @@ class MjxLookahead(Framework):
 FRAMEWORKS: tuple[Framework, ...] = (
     AstarLowlevel("astar_lowlevel", "A* + low-level RL", paper=PaperFigures(success_rate=1.0, avg_apd=6.06e-3,
                                                                           avg_aad=0.49),
-                  default=True, may_use=(LOWLEVEL,)),
+                  default=True, may_use=(LOWLEVEL,), config_field="edge_guard",
+                  description="its striker, with --edge-guard, checked in MJX near the table's edge"),
     GlobalRL("global_rl", "Global RL", paper=PaperFigures(success_rate=0.625, avg_apd=53.07e-3, avg_aad=0.53),
              default=True, may_use=(GLOBAL,)),
     GlobalShielded("global_shielded", "Global RL + shield", may_use=(GLOBAL,), config_field="shield",

@@ -1,5 +1,6 @@
-"""The scene sets an evaluation runs: the shipped scenes, generated random ones, and generated
-validation scenes unlike anything training draws.
+"""The scene sets an evaluation runs: the shipped scenes, generated random ones, generated
+validation scenes unlike anything training draws, and generated edge scenes that bring the target
+near the table's edge.
 
 The shipped ``paper12.json`` is ``make_scenes(12, seed=12, prefix="s")`` rounded to 0.1 mm and
 1e-4 rad: ten of its twelve straight paths are blocked.
@@ -140,8 +141,28 @@ def _half_extent(obstacle_size, shape: str) -> float:
     return obstacle_size[0] if shape == "cylinder" else obstacle_size[0] / 2
 
 
+def _near_corner(rng) -> np.ndarray:
+    """A centre ``EDGE_GOAL_DISTANCE`` from both edges of a random corner."""
+    return rng.choice([-1.0, 1.0], 2) * (TABLE_HALF_EXTENT - rng.uniform(*EDGE_GOAL_DISTANCE, 2))
+
+
+def _away(rng, point) -> np.ndarray:
+    """A point ``layouts.GOAL_DISTANCE`` from ``point`` in a random direction."""
+    heading = rng.uniform(-math.pi, math.pi)
+    return point + rng.uniform(*layouts.GOAL_DISTANCE) * np.array([math.cos(heading), math.sin(heading)])
+
+
 def _validation_layout(rng, kind: str):
-    """(start [2], goal [2]) of a validation scene of ``kind``, or None where it leaves the table."""
+    """(start [2], goal [2]) of a validation or edge scene of ``kind``, or None where it leaves
+    the table."""
+    if kind == "corner_start":
+        start = _near_corner(rng)
+        goal = _away(rng, start)
+        return None if np.any(np.abs(goal) > _START_LIMIT) else (start, goal)
+    if kind == "corner_goal":
+        goal = _near_corner(rng)
+        start = _away(rng, goal)
+        return None if np.any(np.abs(start) > _START_LIMIT) else (start, goal)
     if kind == "edge_goal":
         goal = rng.uniform(-_START_LIMIT, _START_LIMIT, 2)
         axis = int(rng.integers(2))
@@ -206,6 +227,23 @@ def make_validation_scenes(count: int, seed: int, prefix: str = "v") -> list[Sce
     return _draw_scenes(count, seed, prefix, draw)
 
 
+# The kinds of edge scene, drawn in turn: the target starting near a corner, the goal near an
+# edge, the goal near a corner; in each an obstacle stands on the straight path between them.
+EDGE_KINDS = ("corner_start", "edge_goal", "corner_goal")
+
+
+def make_edge_scenes(count: int, seed: int, prefix: str = "e") -> list[Scene]:
+    """``count`` valid scenes that bring the target near the table's edge (``EDGE_KINDS`` in
+    turn; the centres ``EDGE_GOAL_DISTANCE`` from the edges), the same for the same seed, named
+    prefix01, prefix02...: where a striker's last pushes can send the target off the table. Every
+    scene has an A* path."""
+    def draw(rng, index, name):
+        kind = EDGE_KINDS[index % len(EDGE_KINDS)]
+        return lambda: _try_validation_scene(rng, name, kind)
+
+    return _draw_scenes(count, seed, prefix, draw)
+
+
 def check_scenes(scenes: Sequence[Scene]) -> None:
     """Raise SceneError (naming the scene) for a scene the evaluation cannot run: invalid, or
     with more obstacles than the model has slots."""
@@ -222,11 +260,11 @@ def check_model_fits(scenes: Sequence[Scene]) -> None:
 
 
 def scene_set(scene_file=None, random: int | None = None, seed: int = 0, shipped: int | None = None,
-              validation: int | None = None) -> list[Scene]:
+              validation: int | None = None, edge: int | None = None) -> list[Scene]:
     """The scenes of a scene file, or ``random`` generated ones from ``seed``, or ``validation``
-    generated validation ones from ``seed``, or else the first ``shipped`` (default 12) shipped
-    ones; ValueError naming the problem (a file that cannot be read or holds no scenes, a count
-    out of range), SceneError for an invalid file."""
+    generated validation ones, or ``edge`` generated edge ones, or else the first ``shipped``
+    (default 12) shipped ones; ValueError naming the problem (a file that cannot be read or holds
+    no scenes, a count out of range), SceneError for an invalid file."""
     if scene_file is not None:
         try:
             scenes = load_scenes(scene_file)
@@ -243,6 +281,10 @@ def scene_set(scene_file=None, random: int | None = None, seed: int = 0, shipped
         if validation < 1:
             raise ValueError(f"--validation needs at least 1 scene, got {validation}")
         return make_validation_scenes(validation, seed)
+    if edge is not None:
+        if edge < 1:
+            raise ValueError(f"--edge needs at least 1 scene, got {edge}")
+        return make_edge_scenes(edge, seed)
     return shipped_scenes(12 if shipped is None else shipped)
 
 
