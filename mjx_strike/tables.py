@@ -83,6 +83,10 @@ PAPER12 = Source("paper12.json")
 PAPER12_PAPER_BUDGET = Source("paper12_paper_budget.json")
 PAPER12_PAPERS_COST = Source("paper12_papers_cost.json")
 RANDOM100 = Source("random100.json")
+# The A* framework near the table's edge, without and with its edge guard.
+EDGE_SOURCES = tuple(Source(name) for name in (
+    "edge50.json", "edge50_guard.json", "random7_astar.json", "random7_astar_guard.json", "paper12_astar.json",
+    "paper12_edge_guard.json"))
 
 
 def _setting(results: EvaluationResults, framework: registry.Framework) -> str:
@@ -135,6 +139,31 @@ def table_i_all(page: Path) -> str:
 
 def random100(page: Path) -> str:
     return table_i(page, (RANDOM100,))
+
+
+# The scene sets by their names' first letter (``scene_sets``'s prefixes and the shipped file's).
+SET_KINDS = {"e": "edge", "r": "generated", "s": "shipped", "v": "validation"}
+
+
+def edge(page: Path) -> str:
+    """Each framework of the edge files: success, collision-free success, APD and the episodes
+    whose target left the table, the A* striker's edge guard named where it ran."""
+    header = ["scenes", "framework", "success", "collision-free", "Average APD x 1e-3", "off the table", "file"]
+    rows = []
+    for source in EDGE_SOURCES:
+        results = source.results()
+        guarded = results.settings.edge_guard.enabled
+        for s in results.frameworks:
+            label = registry.get(s.framework).label
+            if guarded and s.framework == "astar_lowlevel":
+                label += " + edge guard"
+            episodes = s.episodes()
+            off = sum(episode.out_of_bounds for episode in episodes)
+            kind = SET_KINDS.get(results.scenes[0].name[0], "scenes")
+            scenes = f"{s.num_scenes} {kind} x {s.num_replicas}"
+            rows.append([scenes, label, rate(s.success_rate), rate(s.collision_free_success_rate),
+                         scaled(s.avg_apd), f"{off} of {len(episodes)}", source.link(page)])
+    return markdown(header, rows, "llrrrrl")
 
 
 def further_metrics(page: Path, source: Source = PAPER12) -> str:
@@ -373,6 +402,7 @@ TABLES: dict[str, Table] = {
     "table-i": Table(table_i, (PAPER12,)),
     "table-i-all": Table(table_i_all, (PAPER12, PAPER12_PAPER_BUDGET, PAPER12_PAPERS_COST)),
     "random100": Table(random100, (RANDOM100,)),
+    "edge": Table(edge, EDGE_SOURCES),
     "further-metrics": Table(further_metrics, (PAPER12,)),
     "per-scene": Table(per_scene, (PAPER12,)),
     "random100-further-metrics": Table(lambda page: further_metrics(page, RANDOM100), (RANDOM100,)),
