@@ -141,13 +141,11 @@ def random100(page: Path) -> str:
     return table_i(page, (RANDOM100,))
 
 
-# The scene sets by their names' first letter (``scene_sets``'s prefixes and the shipped file's).
-SET_KINDS = {"e": "edge", "r": "generated", "s": "shipped", "v": "validation"}
-
-
 def edge(page: Path) -> str:
     """Each framework of the edge files: success, collision-free success, APD and the episodes
     whose target left the table, the A* striker's edge guard named where it ran."""
+    from mjx_strike.evaluation.scene_sets import SET_PREFIXES
+
     header = ["scenes", "framework", "success", "collision-free", "Average APD x 1e-3", "off the table", "file"]
     rows = []
     for source in EDGE_SOURCES:
@@ -159,7 +157,8 @@ def edge(page: Path) -> str:
                 label += " + edge guard"
             episodes = s.episodes()
             off = sum(episode.out_of_bounds for episode in episodes)
-            kind = SET_KINDS.get(results.scenes[0].name[0], "scenes")
+            kind = next((kind for kind, prefix in SET_PREFIXES.items() if results.scenes[0].name.startswith(prefix)),
+                        "scenes")
             scenes = f"{s.num_scenes} {kind} x {s.num_replicas}"
             rows.append([scenes, label, rate(s.success_rate), rate(s.collision_free_success_rate),
                          scaled(s.avg_apd), f"{off} of {len(episodes)}", source.link(page)])

@@ -212,16 +212,13 @@ def main(argv=None) -> int:
     if steps_warp(settings.get("env.impl"), out, options.resume):
         xla_setup.allocate_gpu_memory_on_demand()
     try:
-        group = processes.resolve_group(options.coordinator, options.num_processes, options.process_id)
+        group = processes.resolve_group(options.coordinator, options.num_processes, options.process_id,
+                                        options.process_timeout)
     except processes.GroupError as error:
         print(f"train.py: error: {error}", file=sys.stderr)
         return EXIT_USAGE
-    if group is None and options.process_timeout is not None:
-        print("train.py: error: --process-timeout applies to a run of several processes (--num-processes)",
-              file=sys.stderr)
-        return EXIT_USAGE
     if group is not None:
-        processes.initialize(group, options.process_timeout)
+        processes.initialize(group)
     main_process = processes.is_main_process()
     with contextlib.ExitStack() as run_scope:
         run_scope.enter_context(sigterm_as_interrupt())

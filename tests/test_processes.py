@@ -47,6 +47,7 @@ def test_a_group_comes_from_the_flags_or_the_schedulers_variables():
     assert processes.resolve_group(environ=jax_variables) == processes.ProcessGroup(2, 0, "10.0.0.1:9000")
     # A single SLURM task is a run of one process.
     assert processes.resolve_group(environ={"SLURM_NTASKS": "1", "SLURM_PROCID": "0"}) is None
+    assert processes.resolve_group("h:1", 2, 0, 7, environ={}).timeout_s == 7
 
 
 @pytest.mark.parametrize(
@@ -136,14 +137,13 @@ def runs(tmp_path_factory):
     )
     try:
         finish(start_group(two, 2 * STRIKES_PER_CHUNK, logs=logs), logs)
-        first_part = snapshots(two)
         finish(start_group(two, 3 * STRIKES_PER_CHUNK, "--resume", logs=logs), logs)
         _, errors = reference.communicate(timeout=RUN_TIMEOUT_S)
     finally:
         if reference.poll() is None:
             reference.kill()
     assert reference.returncode == 0, errors[-4000:]
-    return {"one": one, "two": two, "first_part": first_part, "root": root}
+    return {"one": one, "two": two, "root": root}
 
 
 def test_two_processes_train_what_one_process_of_as_many_devices_trains(runs):
@@ -169,11 +169,11 @@ def test_the_resumed_run_continues_from_the_shards_both_processes_wrote(runs):
     two = runs["two"]
     state = two / "checkpoint" / "3" / "state"
     assert sorted(path.name for path in state.glob("ocdbt.process_*")) == ["ocdbt.process_0", "ocdbt.process_1"]
-    # What the first part kept is what the resumed run found (the snapshots it wrote before).
-    resumed = snapshots(two)
-    for name, variables in runs["first_part"].items():
-        for a, b in zip(leaves(variables), leaves(resumed[name]), strict=True):
-            np.testing.assert_array_equal(a, b)
+    # The third chunk came from a run that began there (a run's first record carries its
+    # compile time): the resumed one, whose networks the other test holds to the uninterrupted
+    # run's.
+    records = [json.loads(line) for line in (two / "metrics.jsonl").read_text().splitlines()]
+    assert ["compile_s" in record for record in records] == [True, False, True]
     config = json.loads((two / "config.json").read_text())
     assert config["processes"] == 2 and config["config"]["devices"] == 4
 

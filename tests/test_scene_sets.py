@@ -53,14 +53,21 @@ def _segment_distance(start, goal, point):
     return float(np.linalg.norm(point - (start + fraction * line)))
 
 
+def drawn_reproducibly(make, prefix: str, count: int, seed: int):
+    """``make(count, seed)``'s scenes, checked valid, named prefix01..., the same for the seed and
+    others for another."""
+    scenes = make(count, seed=seed)
+    assert [s.name for s in scenes] == [f"{prefix}{i:02d}" for i in range(1, count + 1)]
+    assert make(count, seed=seed) == scenes and make(count, seed=seed + 1) != scenes
+    check_scenes(scenes)
+    return scenes
+
+
 def test_validation_scenes_are_the_layouts_training_never_draws():
     """Each kind in turn: an obstacle just outside its collision radius of the straight path
     (training's blocking ones stand well inside it), a goal 5-12 cm from an edge, two obstacles
     whose footprints are a millimetre apart; valid, with an A* path, the same for the same seed."""
-    scenes = make_validation_scenes(12, seed=4)
-    assert [s.name for s in scenes] == [f"v{i:02d}" for i in range(1, 13)]
-    assert make_validation_scenes(12, seed=4) == scenes and make_validation_scenes(12, seed=5) != scenes
-    check_scenes(scenes)
+    scenes = drawn_reproducibly(make_validation_scenes, "v", 12, seed=4)
     for index, scene in enumerate(scenes):
         plan_path(scene)
         kind = VALIDATION_KINDS[index % 3]
@@ -93,10 +100,7 @@ def test_edge_scenes_bring_the_target_near_the_edge_past_an_obstacle():
     5-12 cm from an edge, the goal near a corner; an obstacle on the straight path between; valid,
     with an A* path, the same for the same seed."""
     low, high = EDGE_GOAL_DISTANCE[0] - 1e-9, EDGE_GOAL_DISTANCE[1] + 1e-9
-    scenes = make_edge_scenes(9, seed=3)
-    assert [s.name for s in scenes] == [f"e{i:02d}" for i in range(1, 10)]
-    assert make_edge_scenes(9, seed=3) == scenes and make_edge_scenes(9, seed=4) != scenes
-    check_scenes(scenes)
+    scenes = drawn_reproducibly(make_edge_scenes, "e", 9, seed=3)
     for index, scene in enumerate(scenes):
         plan_path(scene)
         kind = EDGE_KINDS[index % 3]

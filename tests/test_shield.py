@@ -16,6 +16,7 @@ from mjx_strike.decision.shield import EdgeGuard, GuardedStriker, Shield, distan
 from mjx_strike.envs.mujoco_twin import MujocoStrikeEnv
 from mjx_strike.evaluation import report, runner
 from mjx_strike.evaluation.config import EvaluationConfig
+from mjx_strike.evaluation.episodes import Episode
 from mjx_strike.scene import io as scene_io
 from mjx_strike.scene.schema import Obstacle, Scene
 
@@ -163,14 +164,9 @@ def test_evaluate_rejects_impossible_shield_settings(capsys, flags, message):
 
 
 # ------------------------------------------------------------------------- the edge guard
-class EpisodeAt:
-    """What a guarded striker reads of its episode: the scene, the strikes so far and the twin's
-    poses and goal (here a real twin of ``scene``)."""
-
-    def __init__(self, scene):
-        self.scene = scene
-        self.env = MujocoStrikeEnv(scene, EvaluationConfig().env_config("lowlevel"))
-        self.strikes = []
+def episode_at(scene):
+    """A fresh A* episode of ``scene``: the twin with the scene's poses and goal."""
+    return Episode(scene, "lowlevel", EvaluationConfig())
 
 
 def test_the_edge_guard_puts_a_strike_off_the_table_last_and_leaves_the_centre_alone():
@@ -180,11 +176,11 @@ def test_the_edge_guard_puts_a_strike_off_the_table_last_and_leaves_the_centre_a
     striker = FixedRanking([0, 8, *range(1, 8), *range(9, 16)])
     guard = EdgeGuard(striker, EdgeGuardConfig(enabled=True))
     assert distance_to_edge(AT_THE_EDGE.target_pose) == pytest.approx(0.05)
-    guarded = GuardedStriker(guard, EpisodeAt(AT_THE_EDGE))
+    guarded = GuardedStriker(guard, episode_at(AT_THE_EDGE))
     ranked = guarded.ranked_actions(None)
     assert ranked[0] == 8 and ranked.index(0) >= 1 and sorted(ranked) == list(range(16))
     assert guarded.vetoes == 1 and guarded(None) == 8
-    away = GuardedStriker(guard, EpisodeAt(CRAMPED))
+    away = GuardedStriker(guard, episode_at(CRAMPED))
     assert not guard.near_edge(CRAMPED.target_pose)
     assert away.ranked_actions(None) == striker.ranked and away.vetoes == 0
     # The guard travels to worker processes with its striker and settings.

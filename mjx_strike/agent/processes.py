@@ -38,6 +38,7 @@ class ProcessGroup:
     num_processes: int
     process_id: int
     coordinator: str | None
+    timeout_s: int | None = None  # see :func:`initialize`; None: JAX's defaults
 
 
 def _first_variable(environ: Mapping[str, str], names) -> tuple[str, str] | None:
@@ -66,10 +67,19 @@ def check_coordinator(address: str, source: str) -> str:
 
 
 def resolve_group(coordinator: str | None = None, num_processes: int | None = None, process_id: int | None = None,
-                  environ: Mapping[str, str] = os.environ) -> ProcessGroup | None:
+                  timeout_s: int | None = None, environ: Mapping[str, str] = os.environ) -> ProcessGroup | None:
     """The group from the flags' values (None: not given) and, for what they leave out, the
     scheduler's variables; None for a run of one process. GroupError naming what is missing or
     wrong."""
+    group = _resolved(coordinator, num_processes, process_id, environ)
+    if group is None:
+        if timeout_s is not None:
+            raise GroupError("--process-timeout applies to a run of several processes (--num-processes)")
+        return None
+    return dataclasses.replace(group, timeout_s=timeout_s)
+
+
+def _resolved(coordinator, num_processes, process_id, environ) -> ProcessGroup | None:
     count_source, id_source, address_source = "--num-processes", "--process-id", "--coordinator"
     if num_processes is None and (found := _first_variable(environ, NUM_PROCESSES_VARIABLES)):
         count_source, num_processes = found
@@ -102,14 +112,14 @@ def resolve_group(coordinator: str | None = None, num_processes: int | None = No
     return ProcessGroup(num_processes=num_processes, process_id=process_id, coordinator=coordinator)
 
 
-def initialize(group: ProcessGroup, timeout_s: int | None = None) -> None:
+def initialize(group: ProcessGroup) -> None:
     """Join ``group`` through ``jax.distributed.initialize``: process 0 serves the coordinator,
-    the others connect to it. ``timeout_s`` (None: JAX's defaults) bounds the wait for every
+    the others connect to it. Its ``timeout_s`` (None: JAX's defaults) bounds the wait for every
     process to join, how long a process may stop answering before the others end, and the wait for
     all at the end, so that one dead process ends the run instead of leaving the others waiting in
     a collective."""
     names = ("initialization_timeout", "heartbeat_timeout_seconds", "shutdown_timeout_seconds")
-    timeouts = {} if timeout_s is None else dict.fromkeys(names, timeout_s)
+    timeouts = {} if group.timeout_s is None else dict.fromkeys(names, group.timeout_s)
     jax.distributed.initialize(
         coordinator_address=group.coordinator,
         num_processes=group.num_processes,

@@ -19,6 +19,11 @@ from mjx_strike.core.strike import NUM_ACTIONS
 # stop at the rim falls off it often enough.
 EDGE_MARGIN = 0.03
 
+def strike_count(value) -> str | None:
+    """The rule of a number of the 16 strikes to simulate."""
+    return None if 1 <= value <= NUM_ACTIONS else f"must be in [1, {NUM_ACTIONS}]"
+
+
 # Who picks the lookahead's first strikes when it simulates fewer than all: a rule on their push
 # direction, or the learned low-level striker.
 LOOKAHEAD_PROPOSERS = ("direction", "striker")
@@ -65,7 +70,7 @@ class LookaheadConfig:
                                         flag="lookahead-samples", metavar="K", check=flags.positive_integer)
     candidates: int = flags.option(
         NUM_ACTIONS, f"first strikes simulated: all {NUM_ACTIONS}, or C proposed by --lookahead-proposer", metavar="C",
-        check=lambda value: None if 1 <= value <= NUM_ACTIONS else f"must be in [1, {NUM_ACTIONS}]",
+        check=strike_count,
     )
     proposer: str = flags.option(
         "direction", "who proposes fewer than 16 first strikes: 'direction', those pushing closest along the A* path; "
@@ -112,7 +117,7 @@ class ShieldConfig:
 
     candidates: int = flags.option(
         4, "the agent's best strikes simulated before each strike", metavar="C",
-        check=lambda value: None if 1 <= value <= NUM_ACTIONS else f"must be in [1, {NUM_ACTIONS}]",
+        check=strike_count,
     )
     physics_samples: int = flags.option(1, "physics draws (friction, masses) each strike is simulated under; the "
                                         "worst counts", flag="shield-samples", metavar="K",
@@ -147,7 +152,7 @@ class EdgeGuardConfig:
     )
     candidates: int = flags.option(
         4, "the striker's best strikes simulated before a strike near the edge", metavar="C",
-        check=lambda value: None if 1 <= value <= NUM_ACTIONS else f"must be in [1, {NUM_ACTIONS}]",
+        check=strike_count,
     )
     physics_samples: int = flags.option(1, "physics draws (friction, masses) each strike is simulated under; the "
                                         "worst counts", flag="edge-guard-samples", metavar="K",

@@ -73,6 +73,36 @@ def _prediction(goal_threshold: float, edge_margin: float):
     return predictor, jax.jit(predicted_strikes)
 
 
+class _Simulating:
+    """What the shield and the edge guard share: the strike predictor and the jitted prediction of
+    their settings (``_prediction``), which worker processes rebuild from the constructor's
+    arguments (``_ARGUMENTS``, read when pickled), and one prediction of candidate strikes."""
+
+    _ARGUMENTS: tuple[str, ...] = ()
+
+    def __getstate__(self) -> dict:
+        return {name: getattr(self, name) for name in self._ARGUMENTS}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__(**state)
+
+    def _simulate(self, candidates, scene: Scene, target, obstacles, start_obstacles, goal, strike_number: int):
+        """The prediction of the strikes ``candidates`` from the current poses, under this one's
+        physics draws for the strike: (playable, moved, from_start, inside, xy) as NumPy."""
+        return tuple(
+            np.asarray(v)
+            for v in self._predict(
+                jnp.asarray(candidates, jnp.int32),
+                self.predictor.physics_draws(scene, self.defaults, self.config.physics_samples, self.config.seed,
+                                             strike_number),
+                jnp.asarray(target, jnp.float32),
+                jnp.asarray(obstacle_slots(obstacles)),
+                jnp.asarray(obstacle_slots(start_obstacles)),
+                jnp.asarray(goal, jnp.float32),
+            )
+        )
+
+
 @dataclasses.dataclass(frozen=True)
 class ShieldDecision:
     ranked: list[int]  # every strike, the one to play first
@@ -82,11 +112,13 @@ class ShieldDecision:
     seconds: float
 
 
-class Shield:
+class Shield(_Simulating):
     """The shield of one evaluation process around ``agent`` (a global policy that ranks its
     strikes, ``policies.QPolicy``): its strike predictor and jitted prediction, built once and
     reused for every scene (sizes, poses and goals are inputs). ``goal_threshold`` and
     ``defaults`` are the evaluation's."""
+
+    _ARGUMENTS = ("agent", "config", "goal_threshold", "defaults")
 
     def __init__(self, agent, config: ShieldConfig = ShieldConfig(), goal_threshold: float = EnvConfig.goal_threshold,
                  defaults: ObjectDefaults = ObjectDefaults()):
@@ -99,15 +131,6 @@ class Shield:
         self.defaults = defaults
         self.predictor, self._predict = _prediction(goal_threshold, config.edge_margin)
 
-    def __getstate__(self) -> dict:
-        # For worker processes: the agent and the settings travel, the predictor and the jitted
-        # prediction are rebuilt (once per process and settings: ``_prediction``).
-        return {"agent": self.agent, "config": self.config, "goal_threshold": self.goal_threshold,
-                "defaults": self.defaults}
-
-    def __setstate__(self, state: dict) -> None:
-        self.__init__(**state)
-
     def decide(self, scene: Scene, obs, target, obstacles, start_obstacles, strike_number: int) -> ShieldDecision:
         """The strikes to play, best first, from the agent's observation ``obs``, the current
         poses (target [3], the scene's obstacles [K, 3]) and the obstacles' poses when the
@@ -115,18 +138,8 @@ class Shield:
         began = time.perf_counter()
         ranked = list(self.agent.ranked_actions(obs))
         candidates = ranked[: self.config.candidates]
-        playable, moved, from_start, inside, xy = (
-            np.asarray(v)
-            for v in self._predict(
-                jnp.asarray(candidates, jnp.int32),
-                self.predictor.physics_draws(scene, self.defaults, self.config.physics_samples, self.config.seed,
-                                             strike_number),
-                jnp.asarray(target, jnp.float32),
-                jnp.asarray(obstacle_slots(obstacles)),
-                jnp.asarray(obstacle_slots(start_obstacles)),
-                jnp.asarray(scene.goal, jnp.float32),
-            )
-        )
+        playable, moved, from_start, inside, xy = self._simulate(candidates, scene, target, obstacles,
+                                                                 start_obstacles, scene.goal, strike_number)
         clear = playable & inside & (from_start <= self.config.threshold)
         order = [i for i in range(len(candidates)) if clear[i]]
         # The rest: playable ones first, those that keep the target inside the margin first among
@@ -158,7 +171,7 @@ def distance_to_edge(xy) -> float:
     return float(TABLE_HALF_EXTENT - np.max(np.abs(np.asarray(xy[:2], float))))
 
 
-class EdgeGuard:
+class EdgeGuard(_Simulating):
     """The A* framework's striker (a low-level policy that ranks its strikes) checked near the
     table's edge by the shield's prediction (one compiled program for both, where their margins
     agree): while the target is within ``config.distance`` of the edge, the striker's
@@ -166,6 +179,8 @@ class EdgeGuard:
     keep the target's centre ``config.edge_margin`` inside the edge go first, in the striker's
     order. Away from the edge the striker strikes alone. Obstacles do not count: the A* path keeps
     the striker off them."""
+
+    _ARGUMENTS = ("striker", "config", "goal_threshold", "defaults")
 
     def __init__(self, striker, config: EdgeGuardConfig = EdgeGuardConfig(),
                  goal_threshold: float = EnvConfig.goal_threshold, defaults: ObjectDefaults = ObjectDefaults()):
@@ -178,13 +193,6 @@ class EdgeGuard:
         self.defaults = defaults
         self.predictor, self._predict = _prediction(goal_threshold, config.edge_margin)
 
-    def __getstate__(self) -> dict:
-        return {"striker": self.striker, "config": self.config, "goal_threshold": self.goal_threshold,
-                "defaults": self.defaults}
-
-    def __setstate__(self, state: dict) -> None:
-        self.__init__(**state)
-
     def near_edge(self, target) -> bool:
         return distance_to_edge(target) < self.config.distance
 
@@ -194,16 +202,8 @@ class EdgeGuard:
         began = time.perf_counter()
         ranked = list(self.striker.ranked_actions(obs))
         candidates = ranked[: self.config.candidates]
-        slots = jnp.asarray(obstacle_slots(obstacles))
-        playable, _, _, inside, xy = (
-            np.asarray(v)
-            for v in self._predict(
-                jnp.asarray(candidates, jnp.int32),
-                self.predictor.physics_draws(scene, self.defaults, self.config.physics_samples, self.config.seed,
-                                             strike_number),
-                jnp.asarray(target, jnp.float32), slots, slots, jnp.asarray(goal, jnp.float32),
-            )
-        )
+        playable, _, _, inside, xy = self._simulate(candidates, scene, target, obstacles, obstacles, goal,
+                                                    strike_number)
         kept = playable & inside
         order = [i for i in range(len(candidates)) if kept[i]] + [i for i in range(len(candidates)) if not kept[i]]
         played = [candidates[i] for i in order] + ranked[len(candidates):]

@@ -25,6 +25,8 @@ from mjx_strike.scene.io import load_scenes
 from mjx_strike.scene.schema import Obstacle, Scene, SceneError
 
 SCENES_PATH = resources.files("mjx_strike.scene") / "paper12.json"
+# The first letter of the scenes' names in each set: the shipped file's, then the generators'.
+SET_PREFIXES = {"shipped": "s", "generated": "r", "validation": "v", "edge": "e"}
 
 # Obstacle sizes of the generated scenes: around the authors' 5 cm cube, cuboid and 2.5 cm
 # cylinder, inside the ranges scene.py allows.
@@ -84,7 +86,8 @@ def _try_generated_scene(rng, name: str, blocked: bool) -> Scene | None:
     return scene if straight_path_blocked(scene) == blocked else None
 
 
-def make_scenes(count: int, seed: int, blocked_fraction: float = 5 / 6, prefix: str = "r") -> list[Scene]:
+def make_scenes(count: int, seed: int, blocked_fraction: float = 5 / 6,
+                prefix: str = SET_PREFIXES["generated"]) -> list[Scene]:
     """``count`` valid evaluation scenes, the same for the same seed, named prefix01, prefix02...
 
     Each has a target, a goal 0.25-0.4 m away and two obstacles (cubes, cuboids, cylinders);
@@ -216,7 +219,7 @@ def _try_validation_scene(rng, name: str, kind: str) -> Scene | None:
     return scene
 
 
-def make_validation_scenes(count: int, seed: int, prefix: str = "v") -> list[Scene]:
+def make_validation_scenes(count: int, seed: int, prefix: str = SET_PREFIXES["validation"]) -> list[Scene]:
     """``count`` valid scenes built unlike the training layouts (``VALIDATION_KINDS`` in turn),
     the same for the same seed, named prefix01, prefix02...: for choosing among snapshots on
     layouts training never drew, never for reporting. Every scene has an A* path."""
@@ -232,7 +235,7 @@ def make_validation_scenes(count: int, seed: int, prefix: str = "v") -> list[Sce
 EDGE_KINDS = ("corner_start", "edge_goal", "corner_goal")
 
 
-def make_edge_scenes(count: int, seed: int, prefix: str = "e") -> list[Scene]:
+def make_edge_scenes(count: int, seed: int, prefix: str = SET_PREFIXES["edge"]) -> list[Scene]:
     """``count`` valid scenes that bring the target near the table's edge (``EDGE_KINDS`` in
     turn; the centres ``EDGE_GOAL_DISTANCE`` from the edges), the same for the same seed, named
     prefix01, prefix02...: where a striker's last pushes can send the target off the table. Every
