@@ -302,6 +302,46 @@ def throughput_summary(page: Path) -> str:
     return markdown(header, rows, "lrllrrrl")
 
 
+def training_runs(page: Path) -> str:
+    """Training runs kept in ``results/`` (``train_NAME.config.json``, its ``train_NAME.metrics.jsonl``
+    and, with ``--measure-rollout``, ``train_NAME.throughput.json``): the learner, the GPU, the
+    median training strikes/s against the rollout-only rate of the same run, the first chunk's
+    wall-clock (compile, and on a bare machine Warp's kernel build) and the best training
+    evaluation."""
+    import json
+    import statistics
+
+    from mjx_strike.agent.config import TrainConfig
+    from mjx_strike.agent.training_log import read_records
+
+    header = ["run", "learner", "learning rate, ε decay", "GPU", "envs", "strikes", "training strikes/s", "rollout-only strikes/s", "ratio",
+              "first chunk ends at", "best evaluation (collision-free)", "file"]
+    rows = []
+    for path in sorted(RESULTS.glob("train_*.config.json")):
+        name = path.name.removesuffix(".config.json")
+        content = json.loads(path.read_text())
+        config = TrainConfig.from_dict(content["config"])
+        chunks = read_records(RESULTS / f"{name}.metrics.jsonl")
+        throughput_path = RESULTS / f"{name}.throughput.json"
+        rollout, ratio = "-", "-"
+        training_rate = statistics.median(r["strikes_per_s"] for r in chunks)
+        if throughput_path.is_file():
+            throughput = json.loads(throughput_path.read_text())
+            training_rate = throughput["training_strikes_per_s"]
+            rollout, ratio = f"{throughput['rollout_only_strikes_per_s']:,.0f}", f"{throughput['ratio']:.2f}"
+        best = max(chunks, key=lambda r: (r["eval_collision_free_success"], r["eval_success"]))
+        learner = (f"{config.algorithm.upper()}, {config.updates_per_iteration} x {config.samples_per_update} "
+                   f"per {config.strikes_per_iteration} strike(s)")
+        rows.append([
+            f"{config.agent}: {name.removeprefix('train_')}", learner,
+            f"{config.dqn.learning_rate:g}, {config.dqn.epsilon_decay_steps:,}", content["provenance"]["machine"]["devices"][0],
+            f"{config.num_envs}", f"{chunks[-1]['strikes']:,}", f"{training_rate:,.0f}", rollout, ratio,
+            f"{chunks[0]['wall_s']:.0f} s", f"{100 * best['eval_success']:.1f} % ({100 * best['eval_collision_free_success']:.1f} %)"
+            f" at {best['eval_policy_strikes']:,}", f"[{path.name}]({os.path.relpath(path, page.parent)})",
+        ])
+    return markdown(header, rows, "llllrrrrrrrl")
+
+
 SHIPPED_POLICIES = ("lowlevel", "lowlevel_paper_budget", "lowlevel_paper_budget_earlier", "global")
 TRAINING_LOGS = ROOT / "docs" / "training"
 
@@ -407,6 +447,7 @@ TABLES: dict[str, Table] = {
     "random100-further-metrics": Table(lambda page: further_metrics(page, RANDOM100), (RANDOM100,)),
     "inputs": Table(inputs),
     "training": Table(training),
+    "training-runs": Table(training_runs, pattern="train_*.json"),
     "throughput": Table(throughput, pattern="bench_*.json"),
     "throughput-summary": Table(throughput_summary, pattern="bench_*.json"),
     "quickstart": Table(quickstart, (QUICKSTART_SHIPPED, QUICKSTART_MINE)),

@@ -30,6 +30,14 @@ def test_the_registry_holds_exactly_the_cited_files_each_with_its_provenance():
             assert len(bench["provenance"]["commit"]) == 40 and bench["provenance"]["dirty"] in (True, False), name
             assert bench["provenance"]["machine"]["devices"] and bench["results"], name
             continue
+        if name.startswith("train_"):
+            # A training run's config.json or throughput.json, written on a GPU machine from a copy of the tree.
+            provenance = json.loads((tables.RESULTS / name).read_text())["provenance"]
+            assert len(provenance["commit"]) == 40 and provenance["dirty"] in (True, False), name
+            assert provenance["command"].startswith("python train.py") and provenance["machine"]["devices"], name
+            stem = name.split(".")[0]
+            assert (tables.RESULTS / f"{stem}.metrics.jsonl").is_file(), f"{name}: its run's metrics are missing"
+            continue
         results = records.load_results(tables.RESULTS / name)
         provenance = results.provenance
         assert provenance.commit and len(provenance.commit) == 40 and provenance.dirty is False, name
