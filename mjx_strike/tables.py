@@ -314,8 +314,8 @@ def training_runs(page: Path) -> str:
     from mjx_strike.agent.config import TrainConfig
     from mjx_strike.agent.training_log import read_records
 
-    header = ["run", "learner", "learning rate, ε decay", "GPU", "envs", "strikes", "training strikes/s", "rollout-only strikes/s", "ratio",
-              "first chunk ends at", "best evaluation (collision-free)", "file"]
+    header = ["run", "learner", "learning rate, ε decay", "GPU", "envs", "strikes", "training strikes/s",
+              "rollout-only strikes/s", "ratio", "first chunk ends at", "best evaluation (collision-free)", "file"]
     rows = []
     for path in sorted(RESULTS.glob("train_*.config.json")):
         name = path.name.removesuffix(".config.json")
@@ -332,12 +332,14 @@ def training_runs(page: Path) -> str:
         best = max(chunks, key=lambda r: (r["eval_collision_free_success"], r["eval_success"]))
         learner = (f"{config.algorithm.upper()}, {config.updates_per_iteration} x {config.samples_per_update} "
                    f"per {config.strikes_per_iteration} strike(s)")
+        evaluation = (f"{100 * best['eval_success']:.1f} % ({100 * best['eval_collision_free_success']:.1f} %)"
+                      f" at {best['eval_policy_strikes']:,}")
         rows.append([
             f"{config.agent}: {name.removeprefix('train_')}", learner,
-            f"{config.dqn.learning_rate:g}, {config.dqn.epsilon_decay_steps:,}", content["provenance"]["machine"]["devices"][0],
+            f"{config.dqn.learning_rate:g}, {config.dqn.epsilon_decay_steps:,}",
+            content["provenance"]["machine"]["devices"][0],
             f"{config.num_envs}", f"{chunks[-1]['strikes']:,}", f"{training_rate:,.0f}", rollout, ratio,
-            f"{chunks[0]['wall_s']:.0f} s", f"{100 * best['eval_success']:.1f} % ({100 * best['eval_collision_free_success']:.1f} %)"
-            f" at {best['eval_policy_strikes']:,}", f"[{path.name}]({os.path.relpath(path, page.parent)})",
+            f"{chunks[0]['wall_s']:.0f} s", evaluation, f"[{path.name}]({os.path.relpath(path, page.parent)})",
         ])
     return markdown(header, rows, "llllrrrrrrrl")
 

@@ -188,6 +188,35 @@ def test_the_edge_guard_puts_a_strike_off_the_table_last_and_leaves_the_centre_a
     assert again.config == guard.config and again.striker.ranked == striker.ranked
 
 
+# The target 5 cm inside the +x edge with a cuboid 1 cm beyond its +y face: strike 4 (along +y)
+# keeps the target on the table and shoves the cuboid, strike 8 (along -x) does neither.
+AT_THE_EDGE_CRAMPED = Scene(
+    "edge-cramped",
+    (0.08, 0.08, 0.03),
+    (0.20, 0.0, 0.0),
+    (0.0, 0.0, 0.0),
+    (Obstacle("cuboid", (0.06, 0.06, 0.04), (0.20, 0.08, 0.0)), Obstacle("cylinder", (0.02, 0.04), (-0.15, -0.15, 0.0))),
+)
+
+
+def test_near_the_edge_a_strike_that_keeps_off_the_obstacles_goes_first():
+    """Of the strikes that keep the target inside, the guard plays first those predicted to leave
+    every obstacle within the episode's budget, in the striker's order; with the budget already
+    spent, the least disturbing first."""
+    striker = FixedRanking([4, 8, *range(0, 4), *range(5, 8), *range(9, 16)])
+    guard = EdgeGuard(striker, EdgeGuardConfig(enabled=True))
+    target, obstacles = poses(AT_THE_EDGE_CRAMPED)
+    decision = guard.decide(AT_THE_EDGE_CRAMPED, None, target, obstacles, obstacles, AT_THE_EDGE_CRAMPED.goal, 1)
+    assert decision.vetoed and decision.ranked[0] == 8 and decision.clear >= 1
+    assert decision.ranked.index(4) >= decision.clear and sorted(decision.ranked) == list(range(16))
+    # Strike 8 pushes the target along -x, away from the edge.
+    assert decision.predicted_xy[0] < AT_THE_EDGE_CRAMPED.target_pose[0] - 0.02
+    # The cuboid already 1 cm from where it began: nothing is clear, the shove still goes after strike 8.
+    began = obstacles - [[0.0, 0.01, 0.0], [0.0, 0.0, 0.0]]
+    spent = guard.decide(AT_THE_EDGE_CRAMPED, None, target, obstacles, began, AT_THE_EDGE_CRAMPED.goal, 1)
+    assert spent.clear == 0 and spent.ranked.index(4) > spent.ranked.index(8)
+
+
 def test_the_edge_guard_needs_a_striker_that_ranks_and_a_trained_one(tmp_path, capsys):
     with pytest.raises(ValueError, match="the edge guard needs a striker that ranks its strikes"):
         EdgeGuard(lambda obs: 0)

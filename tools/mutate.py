@@ -198,6 +198,14 @@ MUTATIONS = (
         ("tests/test_shield.py",),
     ),
     Mutation(
+        "edge-guard-ignores-obstacles",
+        "near the edge the guard keeps the striker's order among strikes that shove an obstacle",
+        "mjx_strike/decision/shield.py",
+        "        clear = kept & (from_start <= self.config.threshold)\n",
+        "        clear = kept\n",
+        ("tests/test_shield.py",),
+    ),
+    Mutation(
         "prediction-ignores-divergence",
         "a simulated strike whose physics blew up counts as playable",
         "mjx_strike/decision/prediction.py",

@@ -142,7 +142,8 @@ class EdgeGuardConfig:
     when ``enabled``: while the target's centre is within ``distance`` of the edge, the striker's
     ``candidates`` best strikes are simulated under ``physics_samples`` draws (``seed`` makes them
     repeat), and its best one predicted under every draw to keep the target's centre
-    ``edge_margin`` inside the edge is played."""
+    ``edge_margin`` inside the edge and every obstacle within ``threshold`` of its pose at the
+    episode's start (the shield's budget) is played."""
 
     enabled: bool = flags.option(False, "check the striker's strikes near the table's edge in MJX", flag="edge-guard",
                                  switch=True)
@@ -160,6 +161,11 @@ class EdgeGuardConfig:
     edge_margin: float = flags.option(
         EDGE_MARGIN, "a strike predicted to leave the target's centre closer than this to the table's edge is "
         "replaced by the striker's next best", metavar="METRES", check=flags.below(TABLE_HALF_EXTENT),
+    )
+    threshold: float = flags.option(
+        ShieldConfig.threshold, "among the strikes that keep the target inside, those predicted to leave an "
+        "obstacle further than this from where it stood at the episode's start go after the others",
+        flag="edge-guard-threshold", metavar="METRES", check=flags.positive,
     )
     seed: int = flags.option(0, "seed of the physics draws")
 

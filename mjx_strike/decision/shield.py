@@ -176,9 +176,10 @@ class EdgeGuard(_Simulating):
     table's edge by the shield's prediction (one compiled program for both, where their margins
     agree): while the target is within ``config.distance`` of the edge, the striker's
     ``config.candidates`` best strikes are simulated, and those predicted to be playable and to
-    keep the target's centre ``config.edge_margin`` inside the edge go first, in the striker's
-    order. Away from the edge the striker strikes alone. Obstacles do not count: the A* path keeps
-    the striker off them."""
+    keep the target's centre ``config.edge_margin`` inside the edge go first: in the striker's
+    order those that also keep every obstacle within ``config.threshold`` of its pose at the
+    episode's start (the shield's budget), then the others least disturbing first. Away from the
+    edge the striker strikes alone (the A* path keeps it off the obstacles there)."""
 
     _ARGUMENTS = ("striker", "config", "goal_threshold", "defaults")
 
@@ -196,18 +197,22 @@ class EdgeGuard(_Simulating):
     def near_edge(self, target) -> bool:
         return distance_to_edge(target) < self.config.distance
 
-    def decide(self, scene: Scene, obs, target, obstacles, goal, strike_number: int) -> ShieldDecision:
+    def decide(self, scene: Scene, obs, target, obstacles, start_obstacles, goal, strike_number: int) -> ShieldDecision:
         """The striker's strikes, best first, from its observation ``obs``, the current poses
-        (target [3], the scene's obstacles [K, 3]) and the goal it aims at [3]."""
+        (target [3], the scene's obstacles [K, 3]), the obstacles' poses when the episode began
+        [K, 3] and the goal it aims at [3]. ``clear`` counts the candidates that keep both the
+        target inside and the obstacles within the budget."""
         began = time.perf_counter()
         ranked = list(self.striker.ranked_actions(obs))
         candidates = ranked[: self.config.candidates]
-        playable, _, _, inside, xy = self._simulate(candidates, scene, target, obstacles, obstacles, goal,
-                                                    strike_number)
+        playable, moved, from_start, inside, xy = self._simulate(candidates, scene, target, obstacles,
+                                                                 start_obstacles, goal, strike_number)
         kept = playable & inside
-        order = [i for i in range(len(candidates)) if kept[i]] + [i for i in range(len(candidates)) if not kept[i]]
+        clear = kept & (from_start <= self.config.threshold)
+        order = sorted(range(len(candidates)), key=lambda i: (
+            not kept[i], not clear[i], float(moved[i]) if kept[i] and not clear[i] else 0.0, i))
         played = [candidates[i] for i in order] + ranked[len(candidates):]
-        return ShieldDecision(ranked=played, vetoed=played[0] != ranked[0], clear=int(kept.sum()),
+        return ShieldDecision(ranked=played, vetoed=played[0] != ranked[0], clear=int(clear.sum()),
                               predicted_xy=np.asarray(xy[order[0]], float), seconds=time.perf_counter() - began)
 
 
@@ -225,8 +230,8 @@ class GuardedStriker:
         target, obstacles = env.object_poses()
         if not self.guard.near_edge(target):
             return list(self.guard.striker.ranked_actions(obs))
-        decision = self.guard.decide(self.episode.scene, obs, target, obstacles, env.goal,
-                                     len(self.episode.strikes) + 1)
+        decision = self.guard.decide(self.episode.scene, obs, target, obstacles, self.episode.start_obstacles,
+                                     env.goal, len(self.episode.strikes) + 1)
         self.vetoes += decision.vetoed
         self.none_clear += decision.clear == 0
         return decision.ranked
