@@ -14,15 +14,19 @@ row, with its provenance (command, commit, machine, package versions). Every mea
 logged beside --out (NAME.rows.jsonl, removed when the run completes): a run cut short (a time
 limit, a fault) continues with --resume, which keeps the rows logged by the same settings on the
 same kind of device with the same package versions and times only the missing ones (--restart
-starts over); each row records when it was measured.
+starts over); each row records when it was measured. With --vector-api, each row also times the
+same batch stepped one strike a call through the Gymnasium vector API (``mjx_strike.gym``), with
+its ratio to the rollout: what the API costs a user's trainer.
 
     python benchmarks/bench.py --impl jax warp --num-envs 2048 8192 32768 --out bench.json
     python benchmarks/bench.py --impl jax warp --num-envs 2048 8192 32768 --out bench.json --resume
+    python benchmarks/bench.py --cases lowlevel global --num-envs 2048 32768 --vector-api --out vector.json
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import shlex
 import sys
@@ -65,20 +69,44 @@ def time_call(fn, *args, repeats=3):
     return best, output
 
 
-def bench_one(impl, case, num_envs, strikes, warp_graph_mode=DEFAULT_WARP_GRAPH_MODE, integrator=EnvConfig.integrator):
+def vector_api_rate(config: EnvConfig, num_envs: int, strikes: int, repeats: int = 3) -> tuple[float, float]:
+    """Strikes/s of the same batch stepped one strike a call through the Gymnasium vector API
+    (``mjx_strike.gym``), actions made on the device beforehand, and the first call's seconds
+    (its compile)."""
+    from mjx_strike.gym.vector import StrikeVectorEnv
+
+    env = StrikeVectorEnv(num_envs, **{field.name: getattr(config, field.name) for field in dataclasses.fields(config)})
+    env.reset(seed=0)
+    actions = jax.random.randint(jax.random.PRNGKey(4), (strikes, num_envs), 0, env.single_action_space.n)
+    actions = [actions[t] for t in range(strikes)]
+    start = time.perf_counter()
+    jax.block_until_ready(env.step(actions[0]))
+    compile_s = time.perf_counter() - start
+    best = float("inf")
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for action in actions:
+            outputs = env.step(action)
+        jax.block_until_ready(outputs)
+        best = min(best, time.perf_counter() - start)
+    env.close()
+    return num_envs * strikes / best, compile_s
+
+
+def bench_one(impl, case, num_envs, strikes, warp_graph_mode=DEFAULT_WARP_GRAPH_MODE, integrator=EnvConfig.integrator,
+              vector_api=False):
     row_start = time.perf_counter()
     robot = "arm" if case.startswith("arm-") else "tip"
     task = case.removeprefix("arm-").removesuffix("-nomap")
-    env = StrikeEnv(
-        EnvConfig(
-            task=task,
-            render_heightmap=case == "global",
-            impl=impl,
-            robot=robot,
-            warp_graph_mode=warp_graph_mode,
-            integrator=integrator,
-        )
+    config = EnvConfig(
+        task=task,
+        render_heightmap=case == "global",
+        impl=impl,
+        robot=robot,
+        warp_graph_mode=warp_graph_mode,
+        integrator=integrator,
     )
+    env = StrikeEnv(config)
     policy = random_policy(env.num_actions)
     keys = jax.random.split(jax.random.PRNGKey(0), num_envs)
     state = jax.jit(env.reset)(keys)
@@ -130,6 +158,10 @@ def bench_one(impl, case, num_envs, strikes, warp_graph_mode=DEFAULT_WARP_GRAPH_
     raw_seconds, struck = time_call(raw_strike, state.params, start_data, ctrls)
     raw_per_s = num_envs * env.substeps_per_strike / raw_seconds
     rest_per_s = num_envs * substeps / time_call(raw_rest, state.params, state.data)[0]
+    vector_rate = vector_compile_s = None
+    if vector_api:
+        del state, start_data
+        vector_rate, vector_compile_s = vector_api_rate(config, num_envs, strikes)
     return {
         "impl": impl,
         "warp_graph_mode": env.config.warp_graph_mode if impl == "warp" else None,
@@ -151,6 +183,9 @@ def bench_one(impl, case, num_envs, strikes, warp_graph_mode=DEFAULT_WARP_GRAPH_
         "raw_at_rest_physics_steps_per_s": rest_per_s,
         "ratio_to_raw_at_rest": physics_per_s / rest_per_s,
         "ms_per_batched_physics_step": 1e3 * seconds / (strikes * env.substeps_per_strike),
+        "vector_api_strikes_per_s": vector_rate,
+        "vector_api_compile_s": vector_compile_s,
+        "vector_api_ratio_to_rollout": None if vector_rate is None else vector_rate / strikes_per_s,
         # What the solver faced at the end of the raw strike motion, per environment (MJX-JAX
         # does not count its solver's iterations).
         "active_contacts_per_env": active_contacts(impl, struck, num_envs),
@@ -181,7 +216,8 @@ def implementation(row) -> str:
 def format_table(results) -> str:
     lines = [
         f"{'impl':12s} {'case':13s} {'envs':>6s} {'compile s':>9s} {'strikes/s':>10s} {'phys/s':>11s} "
-        f"{'raw/s':>11s} {'ratio':>5s} {'rest/s':>11s} {'ms/step':>7s} {'contacts':>8s} {'iters':>5s} {'vs jax':>6s}"
+        f"{'raw/s':>11s} {'ratio':>5s} {'rest/s':>11s} {'ms/step':>7s} {'contacts':>8s} {'iters':>5s} {'vs jax':>6s} "
+        f"{'vector/s':>10s} {'v/roll':>6s}"
     ]
     jax_rate = {(r["case"], r["num_envs"]): r["strikes_per_s"] for r in results if r["impl"] == "jax"}
 
@@ -197,7 +233,9 @@ def format_table(results) -> str:
             f"{r['physics_steps_per_s']:11.0f} {shown(r['raw_physics_steps_per_s'], '.0f', 11)} "
             f"{shown(r['ratio_to_raw'], '.2f', 5)} {shown(r['raw_at_rest_physics_steps_per_s'], '.0f', 11)} "
             f"{r['ms_per_batched_physics_step']:7.2f} {shown(r.get('active_contacts_per_env'), '.1f', 8)} "
-            f"{shown(r.get('solver_iterations_per_env'), '.1f', 5)} {speedup}"
+            f"{shown(r.get('solver_iterations_per_env'), '.1f', 5)} {speedup} "
+            f"{shown(r.get('vector_api_strikes_per_s'), '.0f', 10)} "
+            f"{shown(r.get('vector_api_ratio_to_rollout'), '.2f', 6)}"
         )
     return "\n".join(lines)
 
@@ -219,6 +257,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--integrator", default=EnvConfig.integrator, choices=INTEGRATORS, help="the physics integrator"
     )
+    parser.add_argument("--vector-api", action="store_true",
+                        help="also time each batch stepped through the Gymnasium vector API (needs the gym extra)")
     parser.add_argument("--out", type=Path, default=None, help="JSON file for the results, rewritten after every row")
     parser.add_argument("--resume", action="store_true",
                         help="keep the rows an interrupted run of the same settings logged beside --out, time the rest")
@@ -245,6 +285,7 @@ def run(args, argv) -> int:
         "num_envs": args.num_envs,
         "strikes": args.strikes,
         "integrator": args.integrator,
+        "vector_api": args.vector_api,
     }
     versions = provenance.package_versions()
     identity = {"settings": settings, "device": device.device_kind, "versions": versions}
@@ -285,7 +326,7 @@ def run(args, argv) -> int:
     ]
     try:
         for impl, mode, case, n in planned:
-            row = bench_one(impl, case, n, args.strikes, mode, args.integrator)
+            row = bench_one(impl, case, n, args.strikes, mode, args.integrator, args.vector_api)
             row["device"] = device.device_kind
             results.append(row)
             print(json.dumps(row), flush=True)

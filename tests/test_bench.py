@@ -32,7 +32,7 @@ def measured(bench, tmp_path_factory):
     out = tmp_path_factory.mktemp("bench") / "bench.json"
     printed = io.StringIO()
     with contextlib.redirect_stdout(printed):
-        assert bench.main([*ARGS, "--out", str(out)]) == 0
+        assert bench.main([*ARGS, "--vector-api", "--out", str(out)]) == 0
     return out, printed.getvalue().splitlines()
 
 
@@ -40,13 +40,16 @@ def test_a_row_is_written_with_its_provenance_and_solver_figures(measured):
     out, table = measured
     written = json.loads(out.read_text())
     provenance = written["provenance"]
-    assert provenance["command"] == "python benchmarks/bench.py " + " ".join([*ARGS, "--out", str(out)])
+    assert provenance["command"] == "python benchmarks/bench.py " + " ".join([*ARGS, "--vector-api", "--out", str(out)])
     assert provenance["commit"] and provenance["machine"]["cpu"] and provenance["machine"]["versions"]["mujoco-mjx"]
     assert written["settings"]["num_envs"] == [2] and written["device"]
     (row,) = written["results"]
     assert (row["impl"], row["case"], row["num_envs"], row["warp_graph_mode"]) == ("jax", "lowlevel", 2, None)
     assert row["strikes_per_s"] > 0 and row["raw_physics_steps_per_s"] > 0
-    assert row["row_wall_s"] >= row["compile_s"] + row["rollout_s"]
+    assert row["row_wall_s"] >= row["compile_s"] + row["rollout_s"] + row["vector_api_compile_s"]
+    # The same batch through the Gymnasium vector API, beside the rollout it is compared with.
+    assert row["vector_api_strikes_per_s"] > 0 and written["settings"]["vector_api"]
+    assert row["vector_api_ratio_to_rollout"] == pytest.approx(row["vector_api_strikes_per_s"] / row["strikes_per_s"])
     # The struck box ends the strike resting on the table: its four corner contacts.
     assert row["active_contacts_per_env"] == 4.0
     assert row["solver_iterations_per_env"] is None

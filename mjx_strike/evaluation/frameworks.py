@@ -114,7 +114,8 @@ class AstarLowlevel(Framework):
         note = (f"{self.label}: within {100 * guard.distance:g} cm of the table's edge the striker's "
                 f"{guard.candidates} best strikes simulated under {guard.physics_samples} physics "
                 f"draw{'s' * (guard.physics_samples > 1)} each, those leaving the target's centre within "
-                f"{100 * guard.edge_margin:g} cm of the edge put last")
+                f"{100 * guard.edge_margin:g} cm of the edge put last, then those moving an obstacle more than "
+                f"{1000 * guard.threshold:g} mm from its start")
         decider = EdgeGuard(policies[LOWLEVEL], guard, config.goal_threshold, config.defaults)
         return Built(decider, (note,), f"{guard!r} {digests[LOWLEVEL]}")
 

@@ -1,24 +1,5 @@
-"""Gymnasium environments over the plain-MuJoCo twin (the whole UR5 arm, one strike a step).
-
-``import mjx_strike.gym`` registers
-
-* ``mjx_strike/StrikeLowLevel-v0``: push the box to a goal up to 15 cm away on an empty table;
-  observations are the agents' 6-vector (x, y, yaw of the target, then of the goal);
-* ``mjx_strike/StrikeGlobal-v0``: reach a goal across the table past two obstacles; observations
-  are the global agent's dict (the vector, the objects' kinds, poses and sizes, the height map).
-
-Actions are the 16 strikes (``Discrete(16)``). ``reset(seed=...)`` draws a scene from the
-distribution the MJX environment trains on (sizes, masses, friction, layout; the same sampling
-code), or takes one from ``scene=`` (a :class:`~mjx_strike.scene.schema.Scene`, a list of them, or a
-scene file; one is drawn per reset, or named with ``options={"scene": name}``). ``terminated``
-marks the goal reached or the target off the table, ``truncated`` the strike limit, as in the MJX
-environment; ``info`` holds ``success``, ``out_of_bounds``, ``goal_distance``, the per-obstacle
-``obstacle_displacement`` (m), ``executed`` and ``status`` (why a strike was not executed).
-``render_mode="rgb_array"`` renders the side camera offscreen (an OpenGL backend is needed: set
-``MUJOCO_GL`` to ``egl`` or ``osmesa`` before MuJoCo is imported on a machine without a display).
-
-Needs the gym extra: ``pip install -e ".[gym]"``.
-"""
+"""The plain-MuJoCo twin (the whole UR5 arm, one strike a step) as a Gymnasium environment;
+:mod:`mjx_strike.gym` says what it observes, takes and reports."""
 
 from __future__ import annotations
 
@@ -26,15 +7,10 @@ import os
 from collections.abc import Sequence
 from pathlib import Path
 
-import numpy as np
-
-try:
-    import gymnasium
-    from gymnasium import spaces
-except ImportError as error:  # pragma: no cover - exercised only without the extra
-    raise ImportError('mjx_strike.gym needs Gymnasium: pip install -e ".[gym]"') from error
-
+import gymnasium
 import jax
+import numpy as np
+from gymnasium import spaces
 
 from mjx_strike.core import strike as strike_lib
 from mjx_strike.core.heightmap import HEIGHTMAP_RESOLUTION
@@ -47,12 +23,35 @@ from mjx_strike.scene.io import load_scenes
 from mjx_strike.scene.schema import Scene, SceneError, validate_scene
 from mjx_strike.sim import model as model_lib
 
-ENV_IDS = {LOWLEVEL: "mjx_strike/StrikeLowLevel-v0", GLOBAL: "mjx_strike/StrikeGlobal-v0"}
 # Draws of the training distribution tried for one valid scene before giving up.
 SCENE_DRAWS = 100
 # Bounds of the observation spaces: positions (m) and object sizes and heights (m).
 POSE_XY_BOUND = 1.0
 OBJECT_SIZE_BOUND = 0.5
+
+
+def observation_space(task: str, heightmap: bool = True) -> spaces.Space:
+    """The observation space of one environment of ``task`` (the global one's height map left out
+    where ``heightmap`` is False, as ``EnvConfig.render_heightmap`` does)."""
+    # Poses (x, y in metres, yaw in radians): a target struck off the 0.5 m table ends the
+    # episode near its edge, far inside these bounds.
+    pose_bounds = np.array([POSE_XY_BOUND, POSE_XY_BOUND, np.pi], np.float32)
+    vector = spaces.Box(-np.tile(pose_bounds, 2), np.tile(pose_bounds, 2), dtype=np.float32)
+    if task == LOWLEVEL:
+        return vector
+    objects = 1 + model_lib.NUM_OBSTACLE_SLOTS
+    poses = np.tile(pose_bounds, (objects, 1))
+    fields = {
+        "vector": vector,
+        "object_kinds": spaces.Box(0, max(ShapeKind), (objects,), np.int32),
+        "object_poses": spaces.Box(-poses, poses, dtype=np.float32),
+        "object_sizes": spaces.Box(0.0, OBJECT_SIZE_BOUND, (objects, 3), np.float32),
+    }
+    if heightmap:
+        fields["heightmap"] = spaces.Box(
+            0.0, OBJECT_SIZE_BOUND, (HEIGHTMAP_RESOLUTION, HEIGHTMAP_RESOLUTION, 1), np.float32
+        )
+    return spaces.Dict(fields)
 
 
 def _scenes_of(scene) -> list[Scene] | None:
@@ -68,8 +67,8 @@ def _scenes_of(scene) -> list[Scene] | None:
 
 
 class StrikeGymEnv(gymnasium.Env):
-    """One push-by-strike episode in plain MuJoCo as a Gymnasium environment (see the module
-    docstring). ``task`` is "lowlevel" or "global"; ``max_strikes`` the episode's strike limit."""
+    """One push-by-strike episode in plain MuJoCo as a Gymnasium environment (see
+    :mod:`mjx_strike.gym`). ``task`` is "lowlevel" or "global"; ``max_strikes`` the episode's strike limit."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
 
@@ -98,31 +97,9 @@ class StrikeGymEnv(gymnasium.Env):
         self._sampler = SingleStrikeEnv(self.config)
         self.render_mode, self.width, self.height = render_mode, width, height
         self.action_space = spaces.Discrete(strike_lib.NUM_ACTIONS)
-        self.observation_space = self._observation_space(task)
+        self.observation_space = observation_space(task)
         self.twin: MujocoStrikeEnv | None = None
         self._renderer = None
-
-    @staticmethod
-    def _observation_space(task: str) -> spaces.Space:
-        # Poses (x, y in metres, yaw in radians): a target struck off the 0.5 m table ends the
-        # episode near its edge, far inside these bounds.
-        pose_bounds = np.array([POSE_XY_BOUND, POSE_XY_BOUND, np.pi], np.float32)
-        vector = spaces.Box(-np.tile(pose_bounds, 2), np.tile(pose_bounds, 2), dtype=np.float32)
-        if task == LOWLEVEL:
-            return vector
-        objects = 1 + model_lib.NUM_OBSTACLE_SLOTS
-        poses = np.tile(pose_bounds, (objects, 1))
-        return spaces.Dict(
-            {
-                "vector": vector,
-                "object_kinds": spaces.Box(0, max(ShapeKind), (objects,), np.int32),
-                "object_poses": spaces.Box(-poses, poses, dtype=np.float32),
-                "object_sizes": spaces.Box(0.0, OBJECT_SIZE_BOUND, (objects, 3), np.float32),
-                "heightmap": spaces.Box(
-                    0.0, OBJECT_SIZE_BOUND, (HEIGHTMAP_RESOLUTION, HEIGHTMAP_RESOLUTION, 1), np.float32
-                ),
-            }
-        )
 
     def _draw_scene(self, options) -> Scene:
         if self.scenes is not None:
@@ -199,7 +176,3 @@ class StrikeGymEnv(gymnasium.Env):
             self._renderer.close()
             self._renderer = None
 
-
-for _task, _env_id in ENV_IDS.items():
-    if _env_id not in gymnasium.registry:
-        gymnasium.register(id=_env_id, entry_point="mjx_strike.gym:StrikeGymEnv", kwargs={"task": _task})
