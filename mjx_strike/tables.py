@@ -259,16 +259,41 @@ def _millions(value: float | None) -> str:
     return "-" if value is None else f"{value / 1e6:.2f} M"
 
 
-def throughput(page: Path) -> str:
-    """Every row of the benchmark files of ``results/`` (``bench_*.json``), MJX-JAX and MuJoCo
-    Warp side by side, with the ratios to the raw step of the same model in the same run."""
+def _benchmarks():
+    """(path, content) of the benchmark files of ``results/`` (``bench_*.json``), by name."""
     import json
 
+    return [(path, json.loads(path.read_text())) for path in sorted(RESULTS.glob("bench_*.json"))]
+
+
+def _gpu_benchmarks():
+    """The benchmark files measured on a GPU: the throughput tables' figures."""
+    return [(path, data) for path, data in _benchmarks() if data["platform"] == "gpu"]
+
+
+def vector_api(page: Path) -> str:
+    """Every benchmark row timed with ``--vector-api``: the batch stepped one strike a call through
+    the Gymnasium vector API against the same batch's jitted rollout, in the same run."""
+    header = ["task", "envs", "engine", "device", "rollout strikes/s", "vector API strikes/s", "ratio", "file"]
+    rows = []
+    for path, data in _benchmarks():
+        for r in sorted(data["results"], key=lambda r: (list(CASE_LABELS).index(r["case"]), r["num_envs"])):
+            if r.get("vector_api_strikes_per_s") is None:
+                continue
+            engine = "MJX-JAX" if r["impl"] == "jax" else f"MuJoCo Warp ({r['warp_graph_mode']})"
+            rows.append([CASE_LABELS[r["case"]], f"{r['num_envs']}", engine, r["device"], f"{r['strikes_per_s']:,.0f}",
+                         f"{r['vector_api_strikes_per_s']:,.0f}", f"{r['vector_api_ratio_to_rollout']:.2f}",
+                         Source(path.name).link(page)])
+    return markdown(header, rows, "lrllrrrl")
+
+
+def throughput(page: Path) -> str:
+    """Every row of the GPU benchmark files of ``results/`` (``bench_*.json``), MJX-JAX and MuJoCo
+    Warp side by side, with the ratios to the raw step of the same model in the same run."""
     header = ["task", "envs", "engine", "GPU", "compile s", "strikes/s", "physics steps/s", "raw, same motion",
               "ratio", "raw, at rest", "ms per batched step", "vs MJX-JAX", "file"]
     rows = []
-    for path in sorted(RESULTS.glob("bench_*.json")):
-        data = json.loads(path.read_text())
+    for path, data in _gpu_benchmarks():
         source = Source(path.name)
         jax_rate = {(r["case"], r["num_envs"]): r["strikes_per_s"] for r in data["results"] if r["impl"] == "jax"}
         for r in sorted(data["results"], key=lambda r: (list(CASE_LABELS).index(r["case"]), r["num_envs"],
@@ -288,12 +313,9 @@ def throughput(page: Path) -> str:
 def throughput_summary(page: Path) -> str:
     """The README's throughput: strikes and physics steps a second at each batch, and the ratio to
     the raw step of the same model in the same run."""
-    import json
-
     header = ["task", "envs", "engine", "GPU", "strikes/s", "physics steps/s", "ratio to the raw step", "file"]
     rows = []
-    for path in sorted(RESULTS.glob("bench_*.json")):
-        data = json.loads(path.read_text())
+    for path, data in _gpu_benchmarks():
         for r in sorted(data["results"], key=lambda r: (list(CASE_LABELS).index(r["case"]), r["impl"] != "jax",
                                                         r["num_envs"])):
             engine = "MJX-JAX" if r["impl"] == "jax" else f"MuJoCo Warp ({r['warp_graph_mode']})"
@@ -452,6 +474,7 @@ TABLES: dict[str, Table] = {
     "training-runs": Table(training_runs, pattern="train_*.json"),
     "throughput": Table(throughput, pattern="bench_*.json"),
     "throughput-summary": Table(throughput_summary, pattern="bench_*.json"),
+    "vector-api": Table(vector_api, pattern="bench_*.json"),
     "quickstart": Table(quickstart, (QUICKSTART_SHIPPED, QUICKSTART_MINE)),
     "help-train": Table(_help("train")),
     "help-evaluate": Table(_help("evaluate")),
