@@ -23,6 +23,7 @@ import numpy as np
 import optax
 
 import mjx_strike.gym  # noqa: F401  (registers the environments)
+from mjx_strike import EnvConfig
 
 
 class QNetwork(nn.Module):
@@ -39,7 +40,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--num-envs", type=int, default=64, help="environments stepped together")
     parser.add_argument("--strikes", type=int, default=20_000, help="strikes to train for, over all environments")
-    parser.add_argument("--max-strikes", type=int, default=15, help="strike limit of an episode")
+    parser.add_argument("--max-strikes", type=int, default=EnvConfig.max_strikes, help="strike limit of an episode")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--buffer-size", type=int, default=50_000)
     parser.add_argument("--batch-size", type=int, default=128)

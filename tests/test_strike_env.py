@@ -215,3 +215,142 @@ def test_start_margin_keeps_targets_off_the_edge():
     assert np.mean(anywhere > TABLE_HALF_EXTENT - EnvConfig.start_margin) > 0.2
     with pytest.raises(ValueError, match="start_margin must be in"):
         EnvConfig(start_margin=0.2).validate()
+
+
+# ------------------------------------------- the same batch behind Gymnasium's vector API
+# The vector environment compiles the programs of this module's fixtures (the same
+# environment and batch): the session's compilation cache hands them over.
+@pytest.fixture(scope="module")
+def vector(fns):
+    pytest.importorskip("gymnasium", reason='Gymnasium is not installed (pip install -e ".[gym]")')
+    from mjx_strike.gym.vector import StrikeVectorEnv
+
+    return StrikeVectorEnv(N)
+
+
+VECTOR_SEED = 3
+VECTOR_STRIKES = EnvConfig.max_strikes  # the limit: every episode ends within these strikes
+
+
+@pytest.fixture(scope="module")
+def vector_run(vector, fns):
+    """The vector API's outputs over a full episode's strikes from ``VECTOR_SEED``, and the
+    environment's own states for the same strikes."""
+    # The environment's own functions run first, so that they compile (or load) first.
+    state = fns["reset"](jax.random.split(jax.random.PRNGKey(VECTOR_SEED), N))
+    obs, _ = vector.reset(seed=VECTOR_SEED)
+    first_obs, steps, states = obs, [], [state]
+    for t in range(VECTOR_STRIKES):
+        actions = (np.arange(N) * 5 + 3 * t) % 16
+        state = fns["step"](state, jnp.asarray(actions, jnp.int32))
+        steps.append(vector.step(actions))
+        states.append(state)
+    return first_obs, steps, states
+
+
+def test_the_vector_api_gives_the_environments_strikes(vector_run):
+    first_obs, steps, states = vector_run
+    np.testing.assert_array_equal(np.asarray(first_obs), np.asarray(states[0].obs))
+    for (obs, reward, terminated, truncated, info), state in zip(steps, states[1:], strict=True):
+        np.testing.assert_allclose(np.asarray(obs), np.asarray(state.obs), atol=1e-6)
+        np.testing.assert_allclose(np.asarray(info["final_obs"]), np.asarray(state.final_obs), atol=1e-6)
+        np.testing.assert_allclose(np.asarray(reward), np.asarray(state.reward), atol=1e-5)
+        np.testing.assert_array_equal(np.asarray(terminated), np.asarray(state.terminal))
+        np.testing.assert_array_equal(np.asarray(truncated), np.asarray(state.truncated | ~state.valid))
+        for name in ("success", "out_of_bounds", "goal_distance", "diverged"):
+            np.testing.assert_array_equal(np.asarray(info[name]), np.asarray(state.metrics[name]), err_msg=name)
+        np.testing.assert_array_equal(np.asarray(info["obstacle_displacement"]), np.asarray(state.metrics["obstacle_moved"]))
+
+
+def test_the_vector_api_resets_an_ended_episode_within_its_step(vector_run):
+    first_obs, steps, _ = vector_run
+    ended_any = np.zeros(N, bool)
+    goals = np.asarray(first_obs)[:, 3:]
+    for obs, _, terminated, truncated, info in steps:
+        ended = np.asarray(terminated | truncated)
+        np.testing.assert_array_equal(np.asarray(info["_final_obs"]), ended)
+        obs, reached = np.asarray(obs), np.asarray(info["final_obs"])
+        # Going on: the observation is what the strike reached, towards the same goal.
+        np.testing.assert_array_equal(obs[~ended], reached[~ended])
+        np.testing.assert_array_equal(reached[:, 3:], goals)
+        # Ended: the strike's end is in final_obs, the observation is a fresh episode's (a new goal).
+        assert not np.any(np.all(np.isclose(obs[ended, 3:], reached[ended, 3:]), axis=1))
+        goals = np.where(ended[:, None], obs[:, 3:], goals)
+        ended_any |= ended
+    assert ended_any.all()
+
+
+def test_the_vector_api_repeats_a_seed_and_takes_numpy_jax_or_dlpack_actions(vector, vector_run):
+    first_obs, steps, _ = vector_run
+    obs, _ = vector.reset(seed=VECTOR_SEED)
+    np.testing.assert_array_equal(np.asarray(obs), np.asarray(first_obs))
+    actions = np.arange(N) * 5 % 16  # the run's first strikes
+
+    class Tensor:
+        """A DLPack producer other than JAX and NumPy (as a PyTorch tensor is one)."""
+
+        def __dlpack__(self, **kwargs):
+            return actions.__dlpack__(**kwargs)
+
+        def __dlpack_device__(self):
+            return actions.__dlpack_device__()
+
+    for given in (actions, jnp.asarray(actions), Tensor()):
+        vector.reset(seed=VECTOR_SEED)
+        repeated = vector.step(given)
+        for a, b in zip(jax.tree.leaves(repeated[:4]), jax.tree.leaves(steps[0][:4]), strict=True):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    other, _ = vector.reset(seed=VECTOR_SEED + 1)
+    assert not np.allclose(np.asarray(other), np.asarray(first_obs))
+    rows = np.asarray(vector.reset(seed=[VECTOR_SEED] * N)[0])
+    assert all(np.array_equal(rows[0], row) for row in rows[1:])
+    with pytest.raises(ValueError, match=f"actions must be {N} integers, one per environment, got shape \\(3,\\)"):
+        vector.step(np.array([1, 2, 3]))
+    with pytest.raises(ValueError, match=f"actions must be {N} integers.*float32"):
+        vector.step(np.zeros(N, np.float32))
+    with pytest.raises(ValueError, match="actions must lie in \\[0, 16\\)"):
+        vector.step(np.full(N, 16))
+    with pytest.raises(ValueError, match=f"seed must be an integer or {N} integers"):
+        vector.reset(seed=[1, 2])
+    with pytest.raises(ValueError, match="reset takes no options"):
+        vector.reset(seed=0, options={"scene": "s01"})
+
+
+def test_the_vector_api_keeps_arrays_on_the_device_or_returns_numpy(vector):
+    obs, _ = vector.reset(seed=VECTOR_SEED)
+    assert isinstance(obs, jax.Array) and vector.observation_space.contains(np.asarray(obs))
+    # On the CPU, DLPack hands the same memory over (as torch.from_dlpack does on a GPU).
+    assert np.from_dlpack(obs).__array_interface__["data"][0] == obs.unsafe_buffer_pointer()
+    vector.array = "numpy"
+    try:
+        obs, reward, terminated, truncated, info = vector.step(np.arange(N) % 16)
+    finally:
+        vector.array = "jax"
+    for value in (obs, reward, terminated, truncated, info["final_obs"], info["success"]):
+        assert isinstance(value, np.ndarray)
+    assert reward.dtype == np.float32 and terminated.dtype == np.bool_ and vector.observation_space.contains(obs)
+
+
+def test_the_documented_dqn_example_trains_on_the_vector_environment(vector):
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "examples" / "vector_dqn.py"
+    spec = importlib.util.spec_from_file_location("vector_dqn", path)
+    example = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = example  # flax's modules look their own module up
+    try:
+        spec.loader.exec_module(example)
+        result = example.main(["--num-envs", str(N), "--strikes", str(16 * N), "--batch-size", "32",
+                               "--target-every", "4", "--seed", "0"])
+    finally:
+        del sys.modules[spec.name]
+    # 16 iterations of N strikes; updates begin once a batch's transitions are stored.
+    assert result["strikes"] == 16 * N and result["updates"] == 15 and len(result["losses"]) == 15
+    # Every environment ends an episode within its 15-strike limit.
+    assert result["episodes"] >= N and 0 <= result["successes"] <= result["episodes"]
+    assert np.all(np.isfinite(result["losses"]))
+    initial = example.QNetwork(16).init(jax.random.split(jax.random.PRNGKey(0))[1], jnp.zeros((N, 6)))
+    moved = [float(jnp.abs(a - b).max()) for a, b in zip(jax.tree.leaves(initial), jax.tree.leaves(result["params"]))]
+    assert max(moved) > 1e-4

@@ -224,3 +224,28 @@ def test_a_disturbed_obstacle_ends_the_episode_in_both_engines(env, both_engines
 def test_only_the_global_task_ends_episodes_on_collisions():
     with pytest.raises(ValueError, match="end_on_collision is for the global task"):
         EnvConfig(end_on_collision=True).validate()
+
+
+def test_the_vector_api_gives_the_dict_with_the_height_map_rendered_on_the_device(env, start, step):
+    """The global task behind Gymnasium's vector API: this module's environment and batch, whose
+    compiled programs the session's cache hands over."""
+    pytest.importorskip("gymnasium", reason='Gymnasium is not installed (pip install -e ".[gym]")')
+    from mjx_strike.gym.vector import StrikeVectorEnv
+
+    vector = StrikeVectorEnv(N, task="global", end_on_collision=True)
+    actions = jnp.array([0, 8], jnp.int32)
+    expected = step(start, actions)
+    obs, _ = vector.reset(seed=0)
+    assert set(obs) == {"vector", "object_kinds", "object_poses", "object_sizes", "heightmap"}
+    assert isinstance(obs["heightmap"], jax.Array) and obs["heightmap"].shape == (N, 224, 224, 1)
+    assert vector.observation_space.contains(jax.device_get(obs))
+    for name in obs:
+        np.testing.assert_array_equal(np.asarray(obs[name]), np.asarray(start.obs[name]), err_msg=name)
+    after, reward, terminated, truncated, info = vector.step(np.asarray(actions))
+    for name in after:
+        np.testing.assert_allclose(np.asarray(after[name]), np.asarray(expected.obs[name]), atol=1e-6, err_msg=name)
+    np.testing.assert_allclose(np.asarray(reward), np.asarray(expected.reward), atol=1e-5)
+    np.testing.assert_array_equal(np.asarray(terminated), np.asarray(expected.terminal))
+    assert info["obstacle_displacement"].shape == (N, 2)
+    np.testing.assert_array_equal(np.asarray(info["obstacle_displacement"]), np.asarray(expected.metrics["obstacle_moved"]))
+    assert vector.observation_space.contains(jax.device_get(after))

@@ -123,5 +123,6 @@ class StrikeVectorEnv(VectorEnv):
         truncated = state.truncated | ~state.valid
         return self._out((state.obs, state.reward, state.terminal, truncated, info))
 
-    def close(self, **kwargs):
+    def close_extras(self, **kwargs):
+        """Drops the batch's state (its device buffers)."""
         self.state = None
