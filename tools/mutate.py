@@ -213,6 +213,31 @@ MUTATIONS = (
         "            stable=jnp.ones((), bool),\n",
         ("tests/test_shield.py", "tests/test_lookahead.py"),
     ),
+    # ------------------------------------------------------------- the Gymnasium vector API
+    Mutation(
+        "vector-final-obs-is-the-fresh-one",
+        "the vector API reports the fresh episode's observation as the one the strike reached",
+        "mjx_strike/gym/vector.py",
+        '            "final_obs": state.final_obs,\n',
+        '            "final_obs": state.obs,\n',
+        ("tests/test_strike_env.py",),
+    ),
+    Mutation(
+        "vector-limit-does-not-truncate",
+        "the vector API's episodes at the strike limit are neither terminated nor truncated",
+        "mjx_strike/gym/vector.py",
+        "        truncated = state.truncated | ~state.valid\n",
+        "        truncated = ~state.valid\n",
+        ("tests/test_strike_env.py",),
+    ),
+    Mutation(
+        "vector-seed-ignored",
+        "the vector API starts every reset from the same key whatever its seed",
+        "mjx_strike/gym/vector.py",
+        "            return jax.random.split(jax.random.PRNGKey(int(seed)), self.num_envs)\n",
+        "            return jax.random.split(jax.random.PRNGKey(0), self.num_envs)\n",
+        ("tests/test_strike_env.py",),
+    ),
     # ------------------------------------------------------------- the evaluation harness
     Mutation(
         "apd-zero",
