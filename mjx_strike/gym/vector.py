@@ -71,6 +71,9 @@ class StrikeVectorEnv(VectorEnv):
         self.render_mode = None
         self.state: State | None = None
         self._reset = jax.jit(self.env.reset)
+        # Each step's state replaces the last: on an accelerator the old one's buffers are donated
+        # (one batch in memory, not two); on the CPU the step stays the plain program that the
+        # environment's own jitted step compiles to.
         self._step = jax.jit(self.env.step, donate_argnums=0 if jax.default_backend() != "cpu" else ())
 
     def _keys(self, seed) -> jax.Array:
