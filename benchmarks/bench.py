@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import importlib.util
 import json
 import shlex
 import sys
@@ -297,6 +298,8 @@ def run(args, argv) -> int:
             raise ValueError("--resume and --restart need --out, the file to continue")
         for impl in args.impl:
             check_impl(impl)
+        if args.vector_api and importlib.util.find_spec("gymnasium") is None:
+            raise ValueError('--vector-api needs Gymnasium: pip install -e ".[gym]"')
         results = []
         if args.out:
             results = work_log.finished_items(log_path, ROWS_KIND, identity, "rows", args.resume, args.restart)
