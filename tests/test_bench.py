@@ -90,3 +90,13 @@ def test_an_interrupted_run_keeps_its_rows_and_resumes_the_rest(bench, measured,
 def test_resume_needs_an_output_file(bench, capsys):
     assert bench.main([*ARGS, "--resume"]) == 2
     assert "--resume and --restart need --out" in capsys.readouterr().err
+
+
+def test_the_vector_api_without_gymnasium_is_one_line_and_exit_2(bench, capsys, monkeypatch, tmp_path):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "gymnasium", None)  # as where the gym extra is not installed
+    out = tmp_path / "bench.json"
+    assert bench.main([*ARGS, "--vector-api", "--out", str(out)]) == 2
+    assert capsys.readouterr().err == 'bench.py: error: --vector-api needs Gymnasium: pip install -e ".[gym]"\n'
+    assert not out.exists()
