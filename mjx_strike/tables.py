@@ -85,8 +85,9 @@ PAPER12_PAPERS_COST = Source("paper12_papers_cost.json")
 RANDOM100 = Source("random100.json")
 # The A* framework near the table's edge, without and with its edge guard.
 EDGE_SOURCES = tuple(Source(name) for name in (
-    "edge50.json", "edge50_guard.json", "random7_astar.json", "random7_astar_guard.json", "random8_astar.json",
-    "random8_astar_guard.json", "paper12_astar.json", "paper12_edge_guard.json"))
+    "edge50.json", "edge50_guard.json", "edge50_lookahead_shield.json", "random7_astar.json",
+    "random7_astar_guard.json", "random8_astar.json", "random8_astar_guard.json", "paper12_astar.json",
+    "paper12_edge_guard.json"))
 
 
 def _setting(results: EvaluationResults, framework: registry.Framework) -> str:
