@@ -11,6 +11,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 from types import SimpleNamespace
 
 import jax
@@ -57,6 +58,8 @@ TINY_FLAGS = [
     "--learning-starts", "8", "--eval-episodes", "4", "--max-strikes", "3", "--batch-size", "8",
     "--epsilon-decay-strikes", "16", "--no-progress",
 ]  # fmt: skip
+
+TRAIN = str(Path(__file__).resolve().parents[1] / "train.py")
 
 
 def test_evaluation_tracks_each_environment_s_first_episode():
@@ -507,11 +510,14 @@ def test_cli_refuses_a_damaged_or_older_checkpoint(cli, trained, tmp_path, capsy
     else:
         ckpt.save_checkpoint(path, 1, "lowlevel", TINY.to_dict(), checkpoint_tree(trained[0][1]), {"seed": 0})
         if damage == "flipped bytes":
-            data_file = max((p for p in path.rglob("*") if p.is_file()), key=lambda p: p.stat().st_size)
-            data = bytearray(data_file.read_bytes())
-            middle = len(data) // 2
-            data[middle : middle + 64] = bytes(b ^ 0xFF for b in data[middle : middle + 64])
-            data_file.write_bytes(bytes(data))
+            # Every data file of the arrays, so that the damage lands in a chunk the restore reads.
+            data_files = [p for p in path.rglob("*") if p.is_file() and p.parent.name == "d"]
+            assert data_files
+            for data_file in data_files:
+                data = bytearray(data_file.read_bytes())
+                middle = len(data) // 2
+                data[middle : middle + 64] = bytes(b ^ 0xFF for b in data[middle : middle + 64])
+                data_file.write_bytes(bytes(data))
             expected = "damaged"
         else:
             for step in path.iterdir():
@@ -519,8 +525,18 @@ def test_cli_refuses_a_damaged_or_older_checkpoint(cli, trained, tmp_path, capsy
                     step.rename(path / f"{step.name}.orbax-checkpoint-tmp-0")  # as a write killed midway leaves it
             expected = "holds no complete checkpoint"
     before = snapshot(out)
-    assert cli.main(["--out", str(out), "--resume", "--no-progress"]) == 2
-    line = error_line(capsys)
+    if damage == "flipped bytes":
+        # A fresh process reads the damaged files from disk: within this one, the checkpoint
+        # library's cache may still hold what was just written.
+        finished = subprocess.run([sys.executable, TRAIN, "--out", str(out), "--resume", "--no-progress"],
+                                  capture_output=True, text=True, timeout=600)
+        assert finished.returncode == 2, finished.stderr[-3000:]
+        errors = [line for line in finished.stderr.splitlines() if line.startswith("train.py: error: ")]
+        assert len(errors) == 1, finished.stderr[-3000:]
+        line = errors[0]
+    else:
+        assert cli.main(["--out", str(out), "--resume", "--no-progress"]) == 2
+        line = error_line(capsys)
     assert "cannot resume: " in line and expected in line
     assert snapshot(out) == before
 
