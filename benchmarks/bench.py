@@ -161,7 +161,7 @@ def bench_one(impl, case, num_envs, strikes, warp_graph_mode=DEFAULT_WARP_GRAPH_
     rest_per_s = num_envs * substeps / time_call(raw_rest, state.params, state.data)[0]
     vector_rate = vector_compile_s = None
     if vector_api:
-        del state, start_data
+        del state, start_data  # the vector environment holds a batch of its own
         vector_rate, vector_compile_s = vector_api_rate(config, num_envs, strikes)
     return {
         "impl": impl,

@@ -46,6 +46,30 @@ from mjx_strike.gym.twin import observation_space
 ARRAYS = ("jax", "numpy")
 
 
+@jax.jit
+def _step_outputs(state: State):
+    """What ``step`` returns for a batch's state after its strike, in one device call:
+    (observations, rewards, terminated, truncated, info)."""
+    metrics = state.metrics
+    info = {
+        "success": metrics["success"],
+        "out_of_bounds": metrics["out_of_bounds"],
+        "goal_distance": metrics["goal_distance"],
+        "obstacle_displacement": metrics["obstacle_moved"],
+        "executed": ~(metrics["unreachable"] | metrics["blocked"]),
+        "diverged": metrics["diverged"],
+        "final_obs": state.final_obs,
+        "_final_obs": state.done,
+    }
+    truncated = state.truncated | ~state.valid
+    return state.obs, state.reward, state.terminal, truncated, info
+
+
+@jax.jit
+def _out_of_range(actions):
+    return jnp.any((actions < 0) | (actions >= strike_lib.NUM_ACTIONS))
+
+
 class StrikeVectorEnv(VectorEnv):
     """``num_envs`` MJX environments of ``task`` stepped together (see the module docstring)."""
 
@@ -81,7 +105,7 @@ class StrikeVectorEnv(VectorEnv):
             seed = int(np.random.SeedSequence().generate_state(1)[0])
         if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
             return jax.random.split(jax.random.PRNGKey(int(seed)), self.num_envs)
-        seeds = list(seed)
+        seeds = list(seed) if isinstance(seed, (list, tuple, np.ndarray)) else []
         if len(seeds) != self.num_envs or not all(isinstance(s, (int, np.integer)) for s in seeds):
             raise ValueError(f"seed must be an integer or {self.num_envs} integers, one per environment, got {seed!r}")
         return jnp.stack([jax.random.PRNGKey(int(s)) for s in seeds])
@@ -103,7 +127,7 @@ class StrikeVectorEnv(VectorEnv):
         if actions.shape != (self.num_envs,) or not jnp.issubdtype(actions.dtype, jnp.integer):
             raise ValueError(f"actions must be {self.num_envs} integers, one per environment, "
                              f"got shape {actions.shape} of {actions.dtype}")
-        if bool(jnp.any((actions < 0) | (actions >= strike_lib.NUM_ACTIONS))):
+        if bool(_out_of_range(actions)):
             raise ValueError(f"actions must lie in [0, {strike_lib.NUM_ACTIONS}), got {actions}")
         return actions.astype(jnp.int32)
 
@@ -111,20 +135,8 @@ class StrikeVectorEnv(VectorEnv):
         """One strike in every environment: (observations, rewards, terminated, truncated, info)."""
         if self.state is None:
             raise RuntimeError("call reset() before step()")
-        self.state = state = self._step(self.state, self._actions(actions))
-        metrics = state.metrics
-        info = {
-            "success": metrics["success"],
-            "out_of_bounds": metrics["out_of_bounds"],
-            "goal_distance": metrics["goal_distance"],
-            "obstacle_displacement": metrics["obstacle_moved"],
-            "executed": ~(metrics["unreachable"] | metrics["blocked"]),
-            "diverged": metrics["diverged"],
-            "final_obs": state.final_obs,
-            "_final_obs": state.done,
-        }
-        truncated = state.truncated | ~state.valid
-        return self._out((state.obs, state.reward, state.terminal, truncated, info))
+        self.state = self._step(self.state, self._actions(actions))
+        return self._out(_step_outputs(self.state))
 
     def close_extras(self, **kwargs):
         """Drops the batch's state (its device buffers)."""
