@@ -5,6 +5,7 @@ import os
 import shutil
 import signal
 import tempfile
+import warnings
 
 import jax
 import numpy as np
@@ -14,33 +15,56 @@ from mjx_strike.agent import checkpoint, networks
 from mjx_strike.evaluation.records import EpisodeRecord, Physics
 from mjx_strike.scene.schema import Obstacle, Scene
 
-# Programs that take at least this long to compile are kept in the session's cache.
+# Programs that take at least this long to compile are kept in the tests' cache.
 CACHE_MIN_COMPILE_S = 0.2
-_cache_directory = None
+# The tests' cache stays below this size, its least recently used programs dropped first.
+CACHE_MAX_BYTES = 4 * 2**30
+# Set to 1 for a run that compiles everything anew (a cache of its own, removed at its end).
+FRESH_CACHE_VARIABLE = "MJX_STRIKE_TESTS_FRESH_CACHE"
+_fresh_cache_directory = None
+
+
+def tests_cache_directory() -> str:
+    """Where the tests keep compiled programs between runs: beside the user's other caches."""
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "mjx_strike", "xla-tests")
 
 
 def pytest_configure(config):
-    """One XLA compilation cache for the session, empty at its start and removed at its end: a
-    program compiled again (by another jitted function of the same computation, or by a process
-    a test starts, such as evaluate.py and its worker processes, or by a pytest-xdist worker, all
-    of which inherit the directory through the environment) is read back instead. Its key covers
-    the program, the compiler options, XLA_FLAGS and the versions, so only an identical
-    compilation is ever reused. A cache directory already set in the environment is left as it is."""
+    """One XLA compilation cache for the tests, kept between runs (under the user's cache
+    directory, bounded in size): a program compiled before (by an earlier run, another jitted
+    function of the same computation, a command a test starts such as evaluate.py and its worker
+    processes, or a pytest-xdist worker, all of which inherit the directory through the
+    environment) is read back instead. Its key covers the program, the compiler options,
+    XLA_FLAGS and the versions, so only an identical compilation is ever reused. With
+    ``MJX_STRIKE_TESTS_FRESH_CACHE=1`` (or where that directory cannot be made) the run starts from
+    an empty cache, removed at its end; a cache directory already set in the environment is left
+    as it is."""
     if os.environ.get("JAX_COMPILATION_CACHE_DIR"):
         return
-    directory = tempfile.mkdtemp(prefix="mjx-strike-tests-xla-cache-")
-    global _cache_directory
-    _cache_directory = directory
-    os.environ["JAX_COMPILATION_CACHE_DIR"] = directory
-    os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = str(CACHE_MIN_COMPILE_S)
-    jax.config.update("jax_compilation_cache_dir", directory)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", CACHE_MIN_COMPILE_S)
+    directory = None
+    if os.environ.get(FRESH_CACHE_VARIABLE) != "1":
+        try:
+            os.makedirs(tests_cache_directory(), exist_ok=True)
+            directory = tests_cache_directory()
+        except OSError as error:
+            warnings.warn(f"tests compile without a kept cache: {tests_cache_directory()}: {error.strerror}", stacklevel=2)
+    if directory is None:
+        global _fresh_cache_directory
+        directory = _fresh_cache_directory = tempfile.mkdtemp(prefix="mjx-strike-tests-xla-cache-")
+    settings = {
+        "jax_compilation_cache_dir": directory,
+        "jax_persistent_cache_min_compile_time_secs": CACHE_MIN_COMPILE_S,
+        "jax_compilation_cache_max_size": CACHE_MAX_BYTES,
+    }
+    for name, value in settings.items():
+        os.environ[name.upper()] = str(value)
+        jax.config.update(name, value)
 
 
 def pytest_unconfigure(config):
-    if _cache_directory:
-        del os.environ["JAX_COMPILATION_CACHE_DIR"], os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"]
-        shutil.rmtree(_cache_directory, ignore_errors=True)
+    if _fresh_cache_directory:
+        shutil.rmtree(_fresh_cache_directory, ignore_errors=True)
 
 
 @contextlib.contextmanager

@@ -15,6 +15,9 @@ SHARDED_CHECKS = textwrap.dedent(
     """
     import dataclasses, sys
     import jax, jax.numpy as jnp, numpy as np
+    # train.py's precision: the chunk compiled here is then the one train.py runs on four devices
+    # (test_processes.py's one-process run), read back from the tests' cache by whichever is second.
+    jax.config.update("jax_default_matmul_precision", "highest")
     from jax.sharding import Mesh, PartitionSpec as P
     from mjx_strike.agent import checkpoint as ckpt
     from mjx_strike.agent import dqn
