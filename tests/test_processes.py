@@ -2,9 +2,10 @@
 two local processes of two CPU devices each, JAX's distributed runtime between them (its gloo
 collectives standing in for the network between hosts), against one process of four devices.
 
-The runs are few and share their compiled programs through the session's compilation cache: the
-two-process runs are one program (the start, its resume, and the run one process of
-which is killed), compiled once.
+The runs are few: the one-process run beside the two-process run's start, then that run resumed
+and one of its processes killed once it has checkpointed the third chunk. Process 0 of each
+launch reads its programs back from the tests' compilation cache where an earlier launch wrote
+them; process 1 compiles its own at every launch (JAX caches process 0's programs only).
 """
 
 import json
@@ -124,10 +125,41 @@ def leaves(variables: dict) -> list[np.ndarray]:
     return [np.asarray(leaf) for leaf in jax.tree.leaves(variables)]
 
 
+def checkpointed_chunks(directory: Path) -> int:
+    """The chunks the newest complete step of the resume checkpoint ``directory`` holds (0: none)."""
+    try:
+        return checkpoint.read_checkpoint(directory).step
+    except checkpoint.CheckpointError:
+        return 0
+
+
+def kill_one_once_checkpointed(started: list[subprocess.Popen], directory: Path, chunks: int, logs: Path) -> dict:
+    """Kill process 1 of ``started`` once ``chunks`` chunks are checkpointed in ``directory``, and
+    wait for process 0 to end: its exit status, its log and the seconds it took after the kill."""
+    try:
+        deadline = time.monotonic() + RUN_TIMEOUT_S
+        while checkpointed_chunks(directory) < chunks:
+            assert time.monotonic() < deadline, "the chunks were not checkpointed"
+            assert all(process.poll() is None for process in started), (logs / "process0.log").read_text()[-3000:]
+            time.sleep(0.2)
+        started[1].send_signal(signal.SIGKILL)
+        killed_at = time.monotonic()
+        started[0].wait(timeout=PROCESS_TIMEOUT_S * 6)
+        ended_after = time.monotonic() - killed_at
+    finally:
+        for process in started:
+            if process.poll() is None:
+                process.kill()
+    return {"returncode": started[0].returncode, "ended_after": ended_after,
+            "log": (logs / "process0.log").read_text()}
+
+
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     """One process of four devices trained 3 chunks uninterrupted; beside it (both compile at
-    once), two processes of two trained 2 chunks, then resumed for the third."""
+    once), two processes of two trained 2 chunks, then resumed to train on, and process 1 killed
+    once the third chunk is checkpointed: the chunks up to there are the uninterrupted run's, and
+    the kill ends process 0."""
     root = tmp_path_factory.mktemp("processes")
     one, two, logs = root / "one_process", root / "two_processes", root / "logs"
     logs.mkdir()
@@ -137,27 +169,33 @@ def runs(tmp_path_factory):
     )
     try:
         finish(start_group(two, 2 * STRIKES_PER_CHUNK, logs=logs), logs)
-        finish(start_group(two, 3 * STRIKES_PER_CHUNK, "--resume", logs=logs), logs)
+        resumed = start_group(two, 10_000 * STRIKES_PER_CHUNK, "--resume", logs=logs)
+        killed = kill_one_once_checkpointed(resumed, two / "checkpoint", 3, logs)
         _, errors = reference.communicate(timeout=RUN_TIMEOUT_S)
     finally:
         if reference.poll() is None:
             reference.kill()
     assert reference.returncode == 0, errors[-4000:]
-    return {"one": one, "two": two, "root": root}
+    return {"one": one, "two": two, "root": root, "killed": killed}
+
+
+def records_of(run: Path, chunks: int = 3) -> list[dict]:
+    """The first ``chunks`` records of the run's metrics (the two-process run trained on past them
+    until it was killed)."""
+    return [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()][:chunks]
 
 
 def test_two_processes_train_what_one_process_of_as_many_devices_trains(runs):
     one, two = snapshots(runs["one"]), snapshots(runs["two"])
     # The networks evaluated at each chunk's start: the fresh one, after 1 chunk and after 2.
-    assert list(one) == list(two) and len(one) == 3
+    assert len(one) == 3 and set(one) <= set(two)
     for name in one:
         for a, b in zip(leaves(one[name]), leaves(two[name]), strict=True):
             np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6, err_msg=name)
     # Learning moved the parameters: equal networks are not equal only for never having trained.
     first, last = leaves(one[sorted(one)[0]]), leaves(one[sorted(one)[-1]])
     assert max(np.abs(a - b).max() for a, b in zip(first, last)) > 1e-4
-    records = {name: [json.loads(line) for line in (runs[name] / "metrics.jsonl").read_text().splitlines()]
-               for name in ("one", "two")}
+    records = {name: records_of(runs[name]) for name in ("one", "two")}
     assert [r["strikes"] for r in records["two"]] == [12, 24, 36]
     for a, b in zip(records["one"], records["two"], strict=True):
         for key in ("episodes", "eval_success", "eval_strikes", "learning_iterations", "gradient_steps"):
@@ -167,13 +205,14 @@ def test_two_processes_train_what_one_process_of_as_many_devices_trains(runs):
 
 def test_the_resumed_run_continues_from_the_shards_both_processes_wrote(runs):
     two = runs["two"]
-    state = two / "checkpoint" / "3" / "state"
+    newest = checkpointed_chunks(two / "checkpoint")
+    assert newest >= 3
+    state = two / "checkpoint" / str(newest) / "state"
     assert sorted(path.name for path in state.glob("ocdbt.process_*")) == ["ocdbt.process_0", "ocdbt.process_1"]
     # The third chunk came from a run that began there (a run's first record carries its
     # compile time): the resumed one, whose networks the other test holds to the uninterrupted
     # run's.
-    records = [json.loads(line) for line in (two / "metrics.jsonl").read_text().splitlines()]
-    assert ["compile_s" in record for record in records] == [True, False, True]
+    assert ["compile_s" in record for record in records_of(two)] == [True, False, True]
     config = json.loads((two / "config.json").read_text())
     assert config["processes"] == 2 and config["config"]["devices"] == 4
 
@@ -185,33 +224,10 @@ def test_only_process_zero_reports(runs):
     assert '"chunk"' not in other and "lowlevel agent on" not in other
 
 
-def checkpointed(directory: Path) -> bool:
-    try:
-        return checkpoint.read_checkpoint(directory).step >= 1
-    except checkpoint.CheckpointError:
-        return False
-
-
-def test_a_killed_process_ends_the_other_instead_of_a_hang(runs, tmp_path):
-    out = tmp_path / "run"
-    started = start_group(out, 10_000 * STRIKES_PER_CHUNK, logs=tmp_path)
-    try:
-        deadline = time.monotonic() + RUN_TIMEOUT_S
-        while not checkpointed(out / "checkpoint"):
-            assert time.monotonic() < deadline, "no chunk was checkpointed"
-            assert all(process.poll() is None for process in started), (tmp_path / "process0.log").read_text()[-3000:]
-            time.sleep(0.5)
-        started[1].send_signal(signal.SIGKILL)
-        killed_at = time.monotonic()
-        started[0].wait(timeout=PROCESS_TIMEOUT_S * 6)
-        ended_after = time.monotonic() - killed_at
-    finally:
-        for process in started:
-            if process.poll() is None:
-                process.kill()
-    assert started[0].returncode != 0
-    assert ended_after < PROCESS_TIMEOUT_S * 6
-    text = (tmp_path / "process0.log").read_text()
-    assert "another task died" in text, text[-3000:]
+def test_a_killed_process_ends_the_other_instead_of_a_hang(runs):
+    killed = runs["killed"]
+    assert killed["returncode"] != 0
+    assert killed["ended_after"] < PROCESS_TIMEOUT_S * 6
+    assert "another task died" in killed["log"], killed["log"][-3000:]
     # Work finished before the fault is kept: the chunks checkpointed so far resume.
-    assert checkpointed(out / "checkpoint")
+    assert checkpointed_chunks(runs["two"] / "checkpoint") >= 3
