@@ -319,6 +319,15 @@ MUTATIONS = (
         "    return float(value)\n",
         ("tests/test_replicas.py",),
     ),
+    # ---------------------------------------------------------------- several processes
+    Mutation(
+        "processes-train-apart",
+        "each process of a multi-process run trains alone, on a mesh of its own devices",
+        "mjx_strike/agent/sharding.py",
+        "return Mesh(jax.devices()[:devices], (DEVICE_AXIS,))",
+        "return Mesh(jax.local_devices()[:devices], (DEVICE_AXIS,))",
+        ("tests/test_processes.py",),
+    ),
 )
 
 
