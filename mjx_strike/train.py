@@ -59,6 +59,9 @@ from mjx_strike.termination import sigterm_as_interrupt
 
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
+# The process's matrix-product precision: MJX runs in float32, and TF32 products on GPUs break its
+# physics.
+MATMUL_PRECISION = "highest"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -205,8 +208,7 @@ def main(argv=None) -> int:
     except ValueError as error:
         print(f"train.py: error: {error}", file=sys.stderr)
         return EXIT_USAGE
-    # MJX runs in float32; TF32 matrix products on GPUs break its physics.
-    jax.config.update("jax_default_matmul_precision", "highest")
+    jax.config.update("jax_default_matmul_precision", MATMUL_PRECISION)
     settings = flags.given(args, args.fields)
     out = Path(options.out) if options.out else Path("runs") / (options.agent or "lowlevel")
     if steps_warp(settings.get("env.impl"), out, options.resume):

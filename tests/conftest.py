@@ -1,11 +1,11 @@
-"""Fixtures shared by several test modules, and the session's compilation cache."""
+"""Fixtures shared by several test modules, and the tests' compilation cache."""
 
 import contextlib
 import os
 import shutil
 import signal
 import tempfile
-import warnings
+from pathlib import Path
 
 import jax
 import numpy as np
@@ -17,46 +17,55 @@ from mjx_strike.scene.schema import Obstacle, Scene
 
 # Programs that take at least this long to compile are kept in the tests' cache.
 CACHE_MIN_COMPILE_S = 0.2
-# The tests' cache stays below this size, its least recently used programs dropped first.
-CACHE_MAX_BYTES = 4 * 2**30
+# A kept cache grown past this size is emptied when a run starts.
+CACHE_MAX_BYTES = 2 * 2**30
 # Set to 1 for a run that compiles everything anew (a cache of its own, removed at its end).
 FRESH_CACHE_VARIABLE = "MJX_STRIKE_TESTS_FRESH_CACHE"
 _fresh_cache_directory = None
 
 
-def tests_cache_directory() -> str:
+def tests_cache_directory() -> Path:
     """Where the tests keep compiled programs between runs: beside the user's other caches."""
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return os.path.join(base, "mjx_strike", "xla-tests")
+    return Path(base) / "mjx_strike" / "xla-tests"
+
+
+def kept_cache_directory() -> Path:
+    """The kept cache, made where missing and emptied where grown past ``CACHE_MAX_BYTES``;
+    OSError where it cannot be made or written."""
+    directory = tests_cache_directory()
+    directory.mkdir(parents=True, exist_ok=True)
+    if not os.access(directory, os.W_OK | os.X_OK):
+        raise PermissionError(f"{directory}: not writable")
+    if sum(entry.stat().st_size for entry in directory.iterdir() if entry.is_file()) > CACHE_MAX_BYTES:
+        shutil.rmtree(directory)
+        directory.mkdir(parents=True)
+    return directory
 
 
 def pytest_configure(config):
-    """One XLA compilation cache for the tests, kept between runs (under the user's cache
-    directory, bounded in size): a program compiled before (by an earlier run, another jitted
-    function of the same computation, a command a test starts such as evaluate.py and its worker
-    processes, or a pytest-xdist worker, all of which inherit the directory through the
-    environment) is read back instead. Its key covers the program, the compiler options,
-    XLA_FLAGS and the versions, so only an identical compilation is ever reused. With
-    ``MJX_STRIKE_TESTS_FRESH_CACHE=1`` (or where that directory cannot be made) the run starts from
-    an empty cache, removed at its end; a cache directory already set in the environment is left
-    as it is."""
+    """One XLA compilation cache for the tests, kept between runs under the user's cache
+    directory: a program compiled before (by an earlier run, another jitted function of the same
+    computation, a command a test starts such as evaluate.py and its worker processes, or a
+    pytest-xdist worker, all of which inherit the directory through the environment) is read back
+    instead. Its key covers the program, the compiler options, XLA_FLAGS and the versions, so only
+    an identical compilation is ever reused. With ``MJX_STRIKE_TESTS_FRESH_CACHE=1``, or where the
+    kept one cannot be used, the run starts from an empty cache of its own, removed at its end; a
+    cache directory already set in the environment is left as it is."""
+    global _fresh_cache_directory
     if os.environ.get("JAX_COMPILATION_CACHE_DIR"):
         return
     directory = None
     if os.environ.get(FRESH_CACHE_VARIABLE) != "1":
         try:
-            os.makedirs(tests_cache_directory(), exist_ok=True)
-            directory = tests_cache_directory()
+            directory = kept_cache_directory()
         except OSError as error:
-            warnings.warn(f"tests compile without a kept cache: {tests_cache_directory()}: {error.strerror}", stacklevel=2)
+            config.issue_config_time_warning(
+                pytest.PytestConfigWarning(f"the tests compile without a kept cache: {error}"), stacklevel=2
+            )
     if directory is None:
-        global _fresh_cache_directory
         directory = _fresh_cache_directory = tempfile.mkdtemp(prefix="mjx-strike-tests-xla-cache-")
-    settings = {
-        "jax_compilation_cache_dir": directory,
-        "jax_persistent_cache_min_compile_time_secs": CACHE_MIN_COMPILE_S,
-        "jax_compilation_cache_max_size": CACHE_MAX_BYTES,
-    }
+    settings = {"jax_compilation_cache_dir": str(directory), "jax_persistent_cache_min_compile_time_secs": CACHE_MIN_COMPILE_S}
     for name, value in settings.items():
         os.environ[name.upper()] = str(value)
         jax.config.update(name, value)
@@ -64,6 +73,7 @@ def pytest_configure(config):
 
 def pytest_unconfigure(config):
     if _fresh_cache_directory:
+        del os.environ["JAX_COMPILATION_CACHE_DIR"], os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"]
         shutil.rmtree(_fresh_cache_directory, ignore_errors=True)
 
 
@@ -72,8 +82,10 @@ def cli_matmul_precision():
     """The matrix-product precision ``train.py`` sets for its whole process, set meanwhile: it is
     part of what a compiled program is cached under, so that a module's training fixtures and the
     in-process command's chunks are one program, compiled once, whichever runs first."""
+    from mjx_strike.train import MATMUL_PRECISION
+
     previous = jax.config.jax_default_matmul_precision
-    jax.config.update("jax_default_matmul_precision", "highest")
+    jax.config.update("jax_default_matmul_precision", MATMUL_PRECISION)
     try:
         yield
     finally:

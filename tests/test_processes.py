@@ -30,8 +30,12 @@ TINY_FLAGS = [
     "--max-strikes", "3", "--batch-size", "8", "--epsilon-decay-strikes", "16", "--no-progress", "--keep-snapshots",
 ]
 STRIKES_PER_CHUNK = 12
+# The uninterrupted run's chunks; the two-process run resumes after all but the last.
+CHUNKS = 3
 # Seconds a process may stop answering before the others end (and the wait for all to join).
 PROCESS_TIMEOUT_S = 10
+# How soon after the kill the other process must have ended.
+ENDS_WITHIN_S = 6 * PROCESS_TIMEOUT_S
 RUN_TIMEOUT_S = 600
 
 
@@ -116,7 +120,8 @@ def finish(started: list[subprocess.Popen], logs: Path) -> None:
 
 
 def snapshots(out: Path) -> dict[str, dict]:
-    return {path.name: checkpoint.read_policy(path)["variables"] for path in sorted((out / "snapshots").iterdir())}
+    return {path.name: checkpoint.read_policy(path)["variables"]
+            for path in sorted((out / "snapshots").glob("strikes_*.msgpack"))}
 
 
 def leaves(variables: dict) -> list[np.ndarray]:
@@ -133,44 +138,48 @@ def checkpointed_chunks(directory: Path) -> int:
         return 0
 
 
-def kill_one_once_checkpointed(started: list[subprocess.Popen], directory: Path, chunks: int, logs: Path) -> dict:
-    """Kill process 1 of ``started`` once ``chunks`` chunks are checkpointed in ``directory``, and
-    wait for process 0 to end: its exit status, its log and the seconds it took after the kill."""
+def kill_one_after_chunk(started: list[subprocess.Popen], chunk: int, logs: Path) -> dict:
+    """Kill process 1 of ``started`` once process 0 has reported ``chunk`` (train.py reports a chunk
+    after its checkpoint is written), and wait for process 0 to end: its exit status, its log and
+    the seconds it took after the kill (None: it had not ended ``ENDS_WITHIN_S`` after it)."""
+    log = logs / "process0.log"
     try:
         deadline = time.monotonic() + RUN_TIMEOUT_S
-        while checkpointed_chunks(directory) < chunks:
-            assert time.monotonic() < deadline, "the chunks were not checkpointed"
-            assert all(process.poll() is None for process in started), (logs / "process0.log").read_text()[-3000:]
+        while f'"chunk": {chunk},' not in log.read_text():
+            assert time.monotonic() < deadline, f"chunk {chunk} was not reported"
+            assert all(process.poll() is None for process in started), log.read_text()[-3000:]
             time.sleep(0.2)
         started[1].send_signal(signal.SIGKILL)
         killed_at = time.monotonic()
-        started[0].wait(timeout=PROCESS_TIMEOUT_S * 6)
-        ended_after = time.monotonic() - killed_at
+        try:
+            started[0].wait(timeout=ENDS_WITHIN_S)
+            ended_after = time.monotonic() - killed_at
+        except subprocess.TimeoutExpired:
+            ended_after = None
     finally:
         for process in started:
             if process.poll() is None:
                 process.kill()
-    return {"returncode": started[0].returncode, "ended_after": ended_after,
-            "log": (logs / "process0.log").read_text()}
+    return {"returncode": started[0].returncode, "ended_after": ended_after, "log": log.read_text()}
 
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    """One process of four devices trained 3 chunks uninterrupted; beside it (both compile at
-    once), two processes of two trained 2 chunks, then resumed to train on, and process 1 killed
-    once the third chunk is checkpointed: the chunks up to there are the uninterrupted run's, and
-    the kill ends process 0."""
+    """One process of four devices trained ``CHUNKS`` chunks uninterrupted; beside it (both
+    compile at once), two processes of two trained all but the last, then resumed to train on, and
+    process 1 killed once the last is checkpointed: the chunks up to there are the uninterrupted
+    run's, and the kill ends process 0."""
     root = tmp_path_factory.mktemp("processes")
     one, two, logs = root / "one_process", root / "two_processes", root / "logs"
     logs.mkdir()
     reference = subprocess.Popen(
-        [sys.executable, TRAIN, *TINY_FLAGS, "--total-strikes", str(3 * STRIKES_PER_CHUNK), "--out", str(one)],
+        [sys.executable, TRAIN, *TINY_FLAGS, "--total-strikes", str(CHUNKS * STRIKES_PER_CHUNK), "--out", str(one)],
         env=cpu_environment(4), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
     )
     try:
-        finish(start_group(two, 2 * STRIKES_PER_CHUNK, logs=logs), logs)
+        finish(start_group(two, (CHUNKS - 1) * STRIKES_PER_CHUNK, logs=logs), logs)
         resumed = start_group(two, 10_000 * STRIKES_PER_CHUNK, "--resume", logs=logs)
-        killed = kill_one_once_checkpointed(resumed, two / "checkpoint", 3, logs)
+        killed = kill_one_after_chunk(resumed, CHUNKS, logs)
         _, errors = reference.communicate(timeout=RUN_TIMEOUT_S)
     finally:
         if reference.poll() is None:
@@ -179,16 +188,16 @@ def runs(tmp_path_factory):
     return {"one": one, "two": two, "root": root, "killed": killed}
 
 
-def records_of(run: Path, chunks: int = 3) -> list[dict]:
-    """The first ``chunks`` records of the run's metrics (the two-process run trained on past them
+def records_of(run: Path) -> list[dict]:
+    """The first ``CHUNKS`` records of the run's metrics (the two-process run trained on past them
     until it was killed)."""
-    return [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()][:chunks]
+    return [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()][:CHUNKS]
 
 
 def test_two_processes_train_what_one_process_of_as_many_devices_trains(runs):
     one, two = snapshots(runs["one"]), snapshots(runs["two"])
     # The networks evaluated at each chunk's start: the fresh one, after 1 chunk and after 2.
-    assert len(one) == 3 and set(one) <= set(two)
+    assert len(one) == CHUNKS and set(one) <= set(two)
     for name in one:
         for a, b in zip(leaves(one[name]), leaves(two[name]), strict=True):
             np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6, err_msg=name)
@@ -196,7 +205,7 @@ def test_two_processes_train_what_one_process_of_as_many_devices_trains(runs):
     first, last = leaves(one[sorted(one)[0]]), leaves(one[sorted(one)[-1]])
     assert max(np.abs(a - b).max() for a, b in zip(first, last)) > 1e-4
     records = {name: records_of(runs[name]) for name in ("one", "two")}
-    assert [r["strikes"] for r in records["two"]] == [12, 24, 36]
+    assert [r["strikes"] for r in records["two"]] == [STRIKES_PER_CHUNK * (i + 1) for i in range(CHUNKS)]
     for a, b in zip(records["one"], records["two"], strict=True):
         for key in ("episodes", "eval_success", "eval_strikes", "learning_iterations", "gradient_steps"):
             assert a[key] == b[key], key
@@ -206,13 +215,12 @@ def test_two_processes_train_what_one_process_of_as_many_devices_trains(runs):
 def test_the_resumed_run_continues_from_the_shards_both_processes_wrote(runs):
     two = runs["two"]
     newest = checkpointed_chunks(two / "checkpoint")
-    assert newest >= 3
+    assert newest >= CHUNKS
     state = two / "checkpoint" / str(newest) / "state"
     assert sorted(path.name for path in state.glob("ocdbt.process_*")) == ["ocdbt.process_0", "ocdbt.process_1"]
-    # The third chunk came from a run that began there (a run's first record carries its
-    # compile time): the resumed one, whose networks the other test holds to the uninterrupted
-    # run's.
-    assert ["compile_s" in record for record in records_of(two)] == [True, False, True]
+    # The last chunk came from a run that began there (a run's first record carries its compile
+    # time): the resumed one, whose networks the other test holds to the uninterrupted run's.
+    assert ["compile_s" in record for record in records_of(two)] == [True] + [False] * (CHUNKS - 2) + [True]
     config = json.loads((two / "config.json").read_text())
     assert config["processes"] == 2 and config["config"]["devices"] == 4
 
@@ -220,14 +228,12 @@ def test_the_resumed_run_continues_from_the_shards_both_processes_wrote(runs):
 def test_only_process_zero_reports(runs):
     logs = runs["root"] / "logs"
     first, other = (logs / "process0.log").read_text(), (logs / "process1.log").read_text()
-    assert '"chunk": 3' in first and "lowlevel agent on 4 x cpu" in first
+    assert f'"chunk": {CHUNKS},' in first and "lowlevel agent on 4 x cpu" in first
     assert '"chunk"' not in other and "lowlevel agent on" not in other
 
 
 def test_a_killed_process_ends_the_other_instead_of_a_hang(runs):
     killed = runs["killed"]
+    assert killed["ended_after"] is not None, f"process 0 still ran {ENDS_WITHIN_S} s after the kill"
     assert killed["returncode"] != 0
-    assert killed["ended_after"] < PROCESS_TIMEOUT_S * 6
     assert "another task died" in killed["log"], killed["log"][-3000:]
-    # Work finished before the fault is kept: the chunks checkpointed so far resume.
-    assert checkpointed_chunks(runs["two"] / "checkpoint") >= 3

@@ -2,8 +2,8 @@
 
 The device count is fixed when JAX starts, so the sharded checks run in a subprocess started with
 ``--xla_force_host_platform_device_count=4``; this process keeps its single CPU device for the
-command-line checks. The subprocess compiles one sharded chunk (about 45 s on a 2-core CPU) and runs it on several states, one with known
-evaluation outcomes.
+command-line checks. The subprocess compiles one sharded chunk and runs it on several states, one
+with known evaluation outcomes.
 """
 
 import os
@@ -15,9 +15,10 @@ SHARDED_CHECKS = textwrap.dedent(
     """
     import dataclasses, sys
     import jax, jax.numpy as jnp, numpy as np
+    from mjx_strike.train import MATMUL_PRECISION
     # train.py's precision: the chunk compiled here is then the one train.py runs on four devices
     # (test_processes.py's one-process run), read back from the tests' cache by whichever is second.
-    jax.config.update("jax_default_matmul_precision", "highest")
+    jax.config.update("jax_default_matmul_precision", MATMUL_PRECISION)
     from jax.sharding import Mesh, PartitionSpec as P
     from mjx_strike.agent import checkpoint as ckpt
     from mjx_strike.agent import dqn
