@@ -15,6 +15,8 @@ from mjx_strike.agent import checkpoint, networks
 from mjx_strike.evaluation.records import EpisodeRecord, Physics
 from mjx_strike.scene.schema import Obstacle, Scene
 
+# The training command, for the tests that run it in a process of its own.
+TRAIN_SCRIPT = str(Path(__file__).resolve().parents[1] / "train.py")
 # Programs that take at least this long to compile are kept in the tests' cache.
 CACHE_MIN_COMPILE_S = 0.2
 # A kept cache grown past this size is emptied when a run starts.

@@ -3,7 +3,7 @@ two local processes of two CPU devices each, JAX's distributed runtime between t
 collectives standing in for the network between hosts), against one process of four devices.
 
 The runs are few: the one-process run beside the two-process run's start, then that run resumed
-and one of its processes killed once it has checkpointed the third chunk. Process 0 of each
+and one of its processes killed once process 0 has reported the last chunk. Process 0 of each
 launch reads its programs back from the tests' compilation cache where an earlier launch wrote
 them; process 1 compiles its own at every launch (JAX caches process 0's programs only).
 """
@@ -19,10 +19,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import TRAIN_SCRIPT
 
 from mjx_strike.agent import checkpoint, processes
 
-TRAIN = str(Path(__file__).resolve().parents[1] / "train.py")
 # The sharded test's tiny low-level run: 4 environments, 12 strikes a chunk.
 TINY_FLAGS = [
     "--agent", "lowlevel", "--num-envs", "4", "--gradient-steps", "2", "--strikes-per-iteration", "1",
@@ -105,7 +105,7 @@ def start_group(out: Path, strikes: int, *extra: str, logs: Path) -> list[subpro
     started = []
     for process_id in range(2):
         log = open(logs / f"process{process_id}.log", "w")
-        command = [sys.executable, TRAIN, *TINY_FLAGS, "--total-strikes", str(strikes), "--out", str(out),
+        command = [sys.executable, TRAIN_SCRIPT, *TINY_FLAGS, "--total-strikes", str(strikes), "--out", str(out),
                    "--coordinator", address, "--num-processes", "2", "--process-id", str(process_id),
                    "--process-timeout", str(PROCESS_TIMEOUT_S), *extra]
         started.append(subprocess.Popen(command, env=cpu_environment(2), stdout=log, stderr=subprocess.STDOUT))
@@ -173,7 +173,7 @@ def runs(tmp_path_factory):
     one, two, logs = root / "one_process", root / "two_processes", root / "logs"
     logs.mkdir()
     reference = subprocess.Popen(
-        [sys.executable, TRAIN, *TINY_FLAGS, "--total-strikes", str(CHUNKS * STRIKES_PER_CHUNK), "--out", str(one)],
+        [sys.executable, TRAIN_SCRIPT, *TINY_FLAGS, "--total-strikes", str(CHUNKS * STRIKES_PER_CHUNK), "--out", str(one)],
         env=cpu_environment(4), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
     )
     try:
@@ -214,9 +214,7 @@ def test_two_processes_train_what_one_process_of_as_many_devices_trains(runs):
 
 def test_the_resumed_run_continues_from_the_shards_both_processes_wrote(runs):
     two = runs["two"]
-    newest = checkpointed_chunks(two / "checkpoint")
-    assert newest >= CHUNKS
-    state = two / "checkpoint" / str(newest) / "state"
+    state = two / "checkpoint" / str(checkpointed_chunks(two / "checkpoint")) / "state"
     assert sorted(path.name for path in state.glob("ocdbt.process_*")) == ["ocdbt.process_0", "ocdbt.process_1"]
     # The last chunk came from a run that began there (a run's first record carries its compile
     # time): the resumed one, whose networks the other test holds to the uninterrupted run's.

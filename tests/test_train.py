@@ -11,14 +11,13 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 from types import SimpleNamespace
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import cli_matmul_precision, run_all_chunks
+from conftest import TRAIN_SCRIPT, cli_matmul_precision, run_all_chunks
 from flax import serialization
 
 from mjx_strike import files, flags
@@ -58,8 +57,6 @@ TINY_FLAGS = [
     "--learning-starts", "8", "--eval-episodes", "4", "--max-strikes", "3", "--batch-size", "8",
     "--epsilon-decay-strikes", "16", "--no-progress",
 ]  # fmt: skip
-
-TRAIN = str(Path(__file__).resolve().parents[1] / "train.py")
 
 
 def test_evaluation_tracks_each_environment_s_first_episode():
@@ -528,7 +525,7 @@ def test_cli_refuses_a_damaged_or_older_checkpoint(cli, trained, tmp_path, capsy
     if damage == "flipped bytes":
         # A fresh process reads the damaged files from disk: within this one, the checkpoint
         # library's cache may still hold what was just written.
-        finished = subprocess.run([sys.executable, TRAIN, "--out", str(out), "--resume", "--no-progress"],
+        finished = subprocess.run([sys.executable, TRAIN_SCRIPT, "--out", str(out), "--resume", "--no-progress"],
                                   capture_output=True, text=True, timeout=600)
         assert finished.returncode == 2, finished.stderr[-3000:]
         errors = [line for line in finished.stderr.splitlines() if line.startswith("train.py: error: ")]
